@@ -1,9 +1,13 @@
 """Particle-frames per second: reading alone vs reading + coarse-graining (text.gz and binary).
 
     python benchmarks/bench_coarsegrain.py [--grains 5000] [--frames 20] [--before DIR]
+        [--repeat 3] [--only SUBSTRING]
 
 ``--before DIR``: DIR is a copy of an older coarsegrain package (any folder name, e.g. /tmp/old/cg);
-the coarse-graining rows are then timed for it too, interleaved with the current one (same run).
+the coarse-graining rows are then timed for it too, interleaved with the current one (same run),
+each version with its own geometry and kernel objects (the fused compiled routes check the
+coordinate classes by identity). ``--only``: time only the rows whose label contains SUBSTRING
+(e.g. ``--only "coarse-grain only"``; the MDAnalysis comparison is skipped unless it matches).
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
@@ -27,6 +31,7 @@ from coarsegrain.geometry import profile_geometry
 from coarsegrain.kernels import make_kernel
 from coarsegrain.profile import ProfileAccumulator
 from coarsegrain.readers import iter_dump, iter_run_frames
+from dem_inputs.dumps import write_binary_dump
 
 COLS = "id type radius mass x y z vx vy vz omegax omegay omegaz vxx vyy vzz vxy vxz vyz".split()
 
@@ -74,12 +79,18 @@ def main():
                     help="folder holding an older copy of the coarsegrain package")
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed passes per row (best is reported: the core is shared)")
+    ap.add_argument("--only", default=None, help="time only the rows whose label contains this")
     args = ap.parse_args()
-    accs = {"": ProfileAccumulator}
+    geo, kern = profile_geometry("plane_shear"), make_kernel("gaussian", 1.0)
+    accs = {"": (ProfileAccumulator, geo, kern)}
     if args.before is not None:
         sys.path.insert(0, str(args.before.resolve().parent))
         old = importlib.import_module(f"{args.before.name}.profile")
-        accs = {" [before]": old.ProfileAccumulator, " [after]": ProfileAccumulator}
+        old_geo = importlib.import_module(f"{args.before.name}.geometry")
+        old_kern = importlib.import_module(f"{args.before.name}.kernels")
+        accs = {" [before]": (old.ProfileAccumulator, old_geo.profile_geometry("plane_shear"),
+                              old_kern.make_kernel("gaussian", 1.0)),
+                " [after]": accs[""]}
     n, nf = args.grains, args.frames
     lx = np.sqrt(n / 0.8)
     h = n / 0.8 / lx
@@ -88,6 +99,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         (d / "dumps").mkdir()
+        (d / "bin").mkdir()
         with open(d / "atoms.bin", "wb") as fb:
             for s in range(nf):
                 data = make_frame(n, rng, lx, h)
@@ -98,19 +110,24 @@ def main():
                                      rng.normal(0, 1, (2 * n, 2)), np.zeros(2 * n)])
                 write_text(d / "dumps" / f"contacts.{s}.dump.gz", s, c, box,
                            "id1 id2 dx dy dz fx fy fz".split(), item="ENTRIES")
+                # the DEM runner's binary contact frame (dem_inputs.dumps, magic DUMPLOCAL)
+                write_binary_dump(d / "bin" / f"contacts.{s}.bin", s,
+                                  "id1 id2 dx dy dz fx fy fz".split(), c, box, "pp ff pp",
+                                  kind="local")
                 write_binary(fb, s, data, box)
         atoms = sorted((d / "dumps").glob("atoms.*"), key=lambda p: int(p.name.split(".")[1]))
         contacts = sorted((d / "dumps").glob("contacts.*"),
                           key=lambda p: int(p.name.split(".")[1]))
-        geo, kern = profile_geometry("plane_shear"), make_kernel("gaussian", 1.0)
-
         def rate(label, frames_iter, cg):
             """Best of ``--repeat`` passes (frames_iter: a function giving a fresh iterator);
-            with --before, coarse-graining rows are timed for both versions, interleaved."""
+            with --before, coarse-graining rows are timed for both versions, interleaved.
+            Returns the seconds per frame (None for a row left out by --only)."""
+            if args.only is not None and args.only not in label:
+                return None
             best = {}
             for _ in range(args.repeat):
-                for tag, cls in (accs.items() if cg else [("", None)]):
-                    acc = cls(geo, kern, 2, grid_lo=0, grid_hi=h) if cg else None
+                for tag, (cls, geo_, kern_) in (accs.items() if cg else [("", (None,) * 3)]):
+                    acc = cls(geo_, kern_, 2, grid_lo=0, grid_hi=h) if cg else None
                     t0 = time.perf_counter()
                     count = 0
                     for a, c in frames_iter():
@@ -143,17 +160,25 @@ def main():
                     lambda: iter_run_frames([d / "atoms.bin"], contacts), False)
         t_bcg = rate("read + coarse-grain binary (+ text.gz contacts)",
                      lambda: iter_run_frames([d / "atoms.bin"], contacts), True)
+        bin_contacts = sorted((d / "bin").glob("contacts.*"),
+                              key=lambda p: int(p.name.split(".")[1]))
+        t_bb = rate("read binary atoms + binary contacts",
+                    lambda: iter_run_frames([d / "atoms.bin"], bin_contacts), False)
+        t_bbcg = rate("read + coarse-grain binary (+ binary contacts)",
+                      lambda: iter_run_frames([d / "atoms.bin"], bin_contacts), True)
         frames = [a for a in iter_dump(d / "atoms.bin")]
         rate("coarse-grain only (in memory, no contacts)", lambda: ((a, None) for a in frames),
              True)
         cframes = list(iter_run_frames(atoms, contacts))
         t_c = rate("coarse-grain only (in memory, + contacts)", lambda: iter(cframes), True)
         try:
+            if args.only is not None and args.only not in "read text.gz atoms, MDAnalysis":
+                raise ImportError("left out by --only")
             import MDAnalysis as mda
 
             from coarsegrain.readers_mda import iter_mda_dump
-        except ImportError:
-            print("MDAnalysis not installed: reader comparison skipped (pip install MDAnalysis)")
+        except ImportError as e:
+            print(f"MDAnalysis reader comparison skipped ({e})")
         else:
             def plain_mda():  # a plain MDAnalysis loop: one Universe per file, arrays per frame
                 with warnings.catch_warnings():
@@ -166,10 +191,14 @@ def main():
             t_m = rate("read text.gz atoms, plain MDAnalysis loop", plain_mda, False)
             rate("read text.gz atoms, --reader mdanalysis",
                  lambda: ((a, None) for p in atoms for a in iter_mda_dump(p)), False)
-            print(f"fast reader / plain MDAnalysis loop: {t_m / t_ra:.1f}x faster")
-        print(f"ratios: (read+cg)/read text.gz {t_cg / t_rc:.2f}; binary+contacts "
-              f"{t_bcg / t_bc:.2f}; cg alone / read text.gz {t_c / t_rc:.2f}; "
-              f"text.gz atoms read / binary read {t_ra / t_rb:.0f}")
+            if t_m is not None and t_ra is not None:
+                print(f"fast reader / plain MDAnalysis loop: {t_m / t_ra:.1f}x faster")
+        if None not in (t_ra, t_rc, t_cg, t_rb, t_bc, t_bcg, t_c):
+            print(f"ratios: (read+cg)/read text.gz {t_cg / t_rc:.2f}; binary+contacts "
+                  f"{t_bcg / t_bc:.2f}; cg alone / read text.gz {t_c / t_rc:.2f}; "
+                  f"text.gz atoms read / binary read {t_ra / t_rb:.0f}")
+        if None not in (t_bb, t_bbcg):
+            print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}")
 
 
 if __name__ == "__main__":

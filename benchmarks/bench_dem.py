@@ -1,12 +1,15 @@
 """Speed of the 2D plane-shear DEM deck: engines, sizes, ranks, cost of the deck's diagnostics.
 
-    python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--steps 3000] [--quick]
+    python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--frame-strain 0.1] [--frames 2]
+                                   [--quick]
 
 For every engine found (the lammps[mpi] wheel's lmp, Debian's /usr/bin/lmp, LIGGGHTS) and
 about 1e3, 4e3 and 1.6e4 grains (H = 25, L = 40, 160, 640: the wider boxes split along x), it
 prepares a packing (short compaction, run.prepare_time 3), then times, with 1 and 2 MPI ranks:
 * ``deck``: the measured-phase deck as the runner writes it (thermo records, wall averages,
-  2 dump frames with contacts, restart at the end) for ``--steps`` steps;
+  ``--frames`` dump frames with contacts, restart at the end), a frame every ``--frame-strain``
+  of strain at V = 2, H = 25 (default 0.1: the default campaign's strain per frame, 10 / 100
+  dumps; ~4900 steps per frame, near its fastest case's ~3900);
 * ``bare``: the same system, pair style, integration and wall fixes, no computes, dumps, records
   or restarts (thermo output every 1000 steps only);
 and prints the engine's speed (bare run, LAMMPS 'Loop time': steps/s and atom-steps/s), the
@@ -101,12 +104,15 @@ def loop_seconds(log: Path) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "dem")
-    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--frame-strain", type=float, default=0.1,
+                        help="strain between frames (default: config/config.yaml's 10 / 100)")
+    parser.add_argument("--frames", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="1e3 grains only, no CI cases")
     args = parser.parse_args()
     tiny = load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml")
     print(f"# bench_dem {datetime.date.today()} on {platform.node()} ({os.cpu_count()} cores, "
           f"{platform.processor() or platform.machine()}); load {os.getloadavg()[0]:.1f}")
+    print(f"# a frame every {args.frame_strain:g} strain (V 2, H 25), {args.frames} frames")
     print(f"{'engine':9s} {'grains':>6s} {'np':>2s} {'steps/s':>8s} {'M atom-st/s':>11s} "
           f"{'deck extra':>10s} {'post s':>6s}")
     for label, eng in engines():
@@ -117,16 +123,15 @@ def main() -> None:
             case["name"] = f"bench_{size}"
             case["domain"] = {"H": 25.0, "L": L}
             case["loading"]["wall_velocity"] = 2.0
-            dt_guess = 2.5716e-4
-            strain = args.steps * dt_guess * 2.0 / 25.0
-            case["run"] = {"strain": strain, "dumps": 2, "seed": 7, "prepare_time": 3.0}
+            case["run"] = {"strain": args.frame_strain * args.frames, "dumps": args.frames,
+                           "seed": 7, "prepare_time": 3.0}
             out = args.out / label / size
             params = prepare(case, out, label, eng)
             n, steps = params["n_grains"], params["shear_steps"]
             (out / "in.bare.lammps").write_text(
                 bare_deck((out / "in.shear.lammps").read_text(), steps))
             for np_ranks in (1, 2):
-                variables = {"first_frame": 1, "last_frame": 2} if eng.name == "lammps" else None
+                variables = {"first_frame": 1, "last_frame": args.frames}
                 deck = timed(eng, out, "in.shear.lammps", np_ranks, variables)
                 start = time.perf_counter()
                 if eng.name == "liggghts":

@@ -110,33 +110,77 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                 _nb_point(out, ccdf, origin, inv_h, q1[i], fd, i, -scale / dq, True)
 
 
-    @numba.njit(cache=True, nogil=True)
-    def _nb_contacts_cartesian(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
-                               sums):
-        """As _nb_contacts for a box-axis coordinate, from the branch d and force f columns
-        (tuples of 1D arrays): dq = d_axis, q2 = q1 - dq, qm = q1 - dq / 2, fd_ab = f_a d_b
-        (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to ``sums``."""
-        dim = len(d)
-        fd = np.empty((1, dim * dim))
-        sixth = scale * (1.0 / 6.0)
-        for i in range(q1.shape[0]):
-            for a in range(dim):
-                for b in range(dim):
-                    v = f[a][i] * d[b][i]
-                    fd[0, a * dim + b] = v
-                    sums[a * dim + b] += v
-            dq = d[axis][i]
-            y1 = q1[i]
-            y2 = y1 - dq
-            if abs(y1 - y2) < thresh:
-                _nb_point(out, cpt, origin, inv_h, y2, fd, 0, sixth, False)
-                _nb_point(out, cpt, origin, inv_h, y1 - 0.5 * dq, fd, 0, 4.0 * sixth, False)
-                _nb_point(out, cpt, origin, inv_h, y1, fd, 0, sixth, False)
-            else:
-                dd = y1 - y2
-                _nb_point(out, ccdf, origin, inv_h, y2, fd, 0, scale / dd, True)
-                _nb_point(out, ccdf, origin, inv_h, y1, fd, 0, -scale / dd, True)
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _nb_point_t(out, col, origin, inv_h, y, fd, factor, clip):
+        """_nb_point for a tuple ``fd`` (its length is known at compile time: the channel loop
+        is unrolled and kept in registers)."""
+        size = out.shape[0]
+        top = size - 1.0
+        t = (y - origin) * inv_h
+        if clip:
+            t = min(max(t, 0.0), top)
+        elif not (t >= 0.0 and t <= top):
+            return
+        k = min(int(t), size - 2)
+        frac = t - k
+        a = (1.0 - frac) * factor
+        b = frac * factor
+        for c in range(len(fd)):
+            out[k, col + c] += a * fd[c]
+            out[k + 1, col + c] += b * fd[c]
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _nb_segment(out, cpt, ccdf, origin, inv_h, y1, dq, fd, thresh, scale, sixth):
+        """One contact segment q2 = y1 - dq -> y1 of weights ``fd`` (tuple): Simpson point
+        deposits (short) or the two CDF deposits (long), as _nb_contacts."""
+        y2 = y1 - dq
+        if abs(y1 - y2) < thresh:
+            _nb_point_t(out, cpt, origin, inv_h, y2, fd, sixth, False)
+            _nb_point_t(out, cpt, origin, inv_h, y1 - 0.5 * dq, fd, 4.0 * sixth, False)
+            _nb_point_t(out, cpt, origin, inv_h, y1, fd, sixth, False)
+        else:
+            dd = y1 - y2
+            _nb_point_t(out, ccdf, origin, inv_h, y2, fd, scale / dd, True)
+            _nb_point_t(out, ccdf, origin, inv_h, y1, fd, -scale / dd, True)
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_fd_sums(d, f, sums):
+        """sums[a * dim + b] += sum_c f_a d_b (sequential over the contacts)."""
+        dim = len(d)
+        for a in range(dim):
+            for b in range(dim):
+                fa, db = f[a], d[b]
+                s = 0.0
+                for i in range(fa.shape[0]):
+                    s += fa[i] * db[i]
+                sums[a * dim + b] += s
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
+                                sums):
+        """As _nb_contacts for a box-axis coordinate of a 2D frame, from the branch d and force f
+        columns (tuples of 1D arrays): dq = d_axis, q2 = q1 - dq, qm = q1 - dq / 2,
+        fd_ab = f_a d_b (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to
+        ``sums``."""
+        sixth = scale * (1.0 / 6.0)
+        d0, d1, f0, f1, dq_ = d[0], d[1], f[0], f[1], d[axis]
+        for i in range(q1.shape[0]):
+            fd = (f0[i] * d0[i], f0[i] * d1[i], f1[i] * d0[i], f1[i] * d1[i])
+            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
+        _nb_fd_sums(d, f, sums)
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
+                                sums):
+        """_nb_contacts_cartesian2 for 3D frames (nine channels f_a d_b)."""
+        sixth = scale * (1.0 / 6.0)
+        d0, d1, d2, f0, f1, f2, dq_ = d[0], d[1], d[2], f[0], f[1], f[2], d[axis]
+        for i in range(q1.shape[0]):
+            fd = (f0[i] * d0[i], f0[i] * d1[i], f0[i] * d2[i],
+                  f1[i] * d0[i], f1[i] * d1[i], f1[i] * d2[i],
+                  f2[i] * d0[i], f2[i] * d1[i], f2[i] * d2[i])
+            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
+        _nb_fd_sums(d, f, sums)
 
     @numba.njit(cache=True, nogil=True)
     def _nb_grains_cartesian(out, cg, cv, origin, inv_h, scale, q, typ, ftype, mass, radius, v,
@@ -208,6 +252,110 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                     lo[cv + p] += wa * x
                     hi[cv + p] += wb * x
 
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_block_layout(stored, partial, inv_frames, group, ngroups, inv_block, npt, g0, g1,
+                         panels, prefix):
+        """Window mean and group means of the stored block sums, written as column panels.
+
+        Column (c, k) of a node is channel c of mean k: k = 1 + g the sum of the ``group``
+        stored blocks of group g / block_frames (sequential over the blocks, as numpy's
+        ``reshape(...).sum(axis=1)``), k = 0 the window mean (the group sums, the blocks after
+        the last whole group and the partial block) / frames, one pass over the stored block
+        sums in tiles of 32 nodes (one add per stored value). The columns c * nb + k
+        (nb = 1 + ngroups) of four ranges, point channels (c < npt), gradient channels g0 and
+        g1, CDF channels (c >= npt), are cut into panels of 8 (zero-padded per range):
+        panels[p, node, 0:8], p counted over the ranges in that order. prefix[n, j, k] = sum of
+        column (npt + j, k) over the nodes < n."""
+        nst, nodes, width = stored.shape
+        nb = 1 + ngroups
+        p_grad0 = (npt * nb + 7) // 8
+        p_grad1 = p_grad0 + (nb + 7) // 8
+        p_cdf = p_grad1 + (nb + 7) // 8
+        tile = 32
+        acc = np.empty((tile, nb, width))  # [:, 0]: the blocks after the last whole group
+        prefix[0] = 0.0
+        for n0 in range(0, nodes, tile):
+            n1 = min(n0 + tile, nodes)
+            acc[:] = 0.0
+            for s in range(nst):
+                g = min(s // group, ngroups) + 1
+                if g > ngroups:
+                    g = 0
+                for n in range(n0, n1):
+                    for c in range(width):
+                        acc[n - n0, g, c] += stored[s, n, c]
+            for n in range(n0, n1):  # the window mean from the group sums: column 0
+                for c in range(width):
+                    tot = 0.0
+                    for k in range(1, nb):
+                        tot += acc[n - n0, k, c]
+                    acc[n - n0, 0, c] = tot + acc[n - n0, 0, c] + partial[n, c]
+            for c in range(width):
+                for k in range(nb):
+                    if c < npt:
+                        col = c * nb + k
+                        p0 = 0
+                    else:
+                        col = (c - npt) * nb + k
+                        p0 = p_cdf
+                    pp, t = p0 + col // 8, col % 8
+                    for n in range(n0, n1):
+                        if k == 0:
+                            v = acc[n - n0, 0, c] * inv_frames
+                        else:
+                            v = acc[n - n0, k, c] * inv_block
+                        panels[pp, n, t] = v
+                        if c == g0:
+                            panels[p_grad0 + k // 8, n, k % 8] = v
+                        if c == g1:
+                            panels[p_grad1 + k // 8, n, k % 8] = v
+                        if c >= npt:
+                            prefix[n + 1, c - npt, k] = prefix[n, c - npt, k] + v
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _nb_band_panels(panels, p0, p1, start, vals, out, ncols):
+        """out[i, 8 (p - p0) + t] = sum_j vals[i, j] panels[p, start[i] + j, t] (j ascending)
+        for the panels p0 .. p1 - 1 and the first ``ncols`` columns they hold."""
+        length = vals.shape[1]
+        for p in range(p0, p1):
+            base = 8 * (p - p0)
+            w = min(8, ncols - base)
+            pan = panels[p]
+            for i in range(start.shape[0]):
+                s0 = start[i]
+                a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
+                for j in range(length):
+                    kk = vals[i, j]
+                    r = pan[s0 + j]
+                    a0 += kk * r[0]
+                    a1 += kk * r[1]
+                    a2 += kk * r[2]
+                    a3 += kk * r[3]
+                    a4 += kk * r[4]
+                    a5 += kk * r[5]
+                    a6 += kk * r[6]
+                    a7 += kk * r[7]
+                o = out[i]
+                res = (a0, a1, a2, a3, a4, a5, a6, a7)
+                for t in range(w):
+                    o[base + t] = res[t]
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_band_products(panels, start, vv, vd, vc, npt, ncdf, nb, outv, outd, outc):
+        """Banded (bins x nodes) products of :func:`_nb_block_layout`'s panels: per bin i the
+        nodes start[i] .. start[i] + L - 1 with the kernel samples vv (point columns -> outv
+        (bins, npt nb)), vd (gradient columns -> outd (bins, 2 nb)), vc (CDF columns -> outc
+        (bins, ncdf nb)); eight accumulators per panel, nodes in ascending order (the order of
+        scipy's CSR products), single-threaded."""
+        p_grad0 = (npt * nb + 7) // 8
+        p_grad1 = p_grad0 + (nb + 7) // 8
+        p_cdf = p_grad1 + (nb + 7) // 8
+        _nb_band_panels(panels, 0, p_grad0, start, vv, outv, npt * nb)
+        _nb_band_panels(panels, p_grad0, p_grad1, start, vd, outd[:, :nb], nb)
+        _nb_band_panels(panels, p_grad1, p_cdf, start, vd, outd[:, nb:], nb)
+        if ncdf:
+            _nb_band_panels(panels, p_cdf, panels.shape[0], start, vc, outc, ncdf * nb)
 
     @numba.njit(cache=True, nogil=True)
     def _nb_contact_rows(ids, id1, id2):
@@ -286,10 +434,15 @@ def scatter_contacts_cartesian(out, col_point, col_cdf, origin, spacing, q1, d_c
                                axis, thresh, scale=1.0):
     """Numba only: :func:`scatter_contacts` with the Cartesian branch geometry computed in the
     loop (no (contacts x dim^2) temporaries); returns sum_c f_a d_b, (dim^2,)."""
-    sums = np.zeros(len(d_cols) ** 2)
-    _nb_contacts_cartesian(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64(q1),
-                           tuple(_f64(c) for c in d_cols), tuple(_f64(c) for c in f_cols),
-                           int(axis), float(thresh), float(scale), sums)
+    dim = len(d_cols)
+    if dim not in (2, 3) or len(f_cols) != dim:
+        raise ValueError(f"contact columns: need 2 or 3 branch and force components, got "
+                         f"{len(d_cols)} and {len(f_cols)}")
+    sums = np.zeros(dim * dim)
+    kernel = _nb_contacts_cartesian2 if dim == 2 else _nb_contacts_cartesian3
+    kernel(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64(q1),
+           tuple(_f64(c) for c in d_cols), tuple(_f64(c) for c in f_cols), int(axis),
+           float(thresh), float(scale), sums)
     return sums
 
 
@@ -341,3 +494,38 @@ def scatter_grains_cartesian(out, col_grains, col_virial, origin, spacing, scale
                          tuple(_f64(c) for c in v_cols), q if spin is None else _f64(spin),
                          spin is not None, vir, has_vir, int(flow_axis), sums)
     return sums
+
+
+def _npanels(npt, ncdf, nb):
+    return (npt * nb + 7) // 8 + 2 * ((nb + 7) // 8) + (ncdf * nb + 7) // 8
+
+
+def block_layout(stored, partial, frames, group, ngroups, block_frames, npt, grad):
+    """Numba only: (panels, prefix) of the window mean and of the means of ``ngroups`` groups of
+    ``group`` consecutive stored blocks (``block_frames`` frames each), from the stored block
+    sums (blocks, nodes, channels) and the partial block (nodes, channels): the column panels
+    of :func:`_nb_block_layout` and prefix (nodes + 1, channels - npt, 1 + ngroups), the
+    running sums along the nodes of the CDF channels npt ..."""
+    stored = np.ascontiguousarray(stored, dtype=np.float64)
+    nst, nodes, width = stored.shape
+    nb = 1 + ngroups
+    panels = np.empty((_npanels(npt, width - npt, nb), nodes, 8))
+    prefix = np.empty((nodes + 1, width - npt, nb))
+    _nb_block_layout(stored, _f64(partial), 1.0 / frames, int(group), int(ngroups),
+                     1.0 / block_frames, int(npt), int(grad[0]), int(grad[1]), panels, prefix)
+    return panels, prefix
+
+
+def band_products(panels, start, vv, vd, vc, npt, ncdf, nb):
+    """Numba only: (point (bins, npt, nb), gradient (bins, 2, nb), CDF (bins, ncdf, nb))
+    banded products of :func:`block_layout`'s panels with the kernel samples ``vv``, ``vd``,
+    ``vc`` (bins, L) on the nodes start[i] .. start[i] + L - 1 (``vc`` unused without CDF
+    channels)."""
+    nbins = len(start)
+    outv = np.empty((nbins, npt * nb))
+    outd = np.empty((nbins, 2 * nb))
+    outc = np.empty((nbins, ncdf * nb))
+    _nb_band_products(panels, np.ascontiguousarray(start, dtype=np.int64), _f64(vv), _f64(vd),
+                      _f64(vc), int(npt), int(ncdf), int(nb), outv, outd, outc)
+    return (outv.reshape(nbins, npt, nb), outd.reshape(nbins, 2, nb),
+            outc.reshape(nbins, ncdf, nb))

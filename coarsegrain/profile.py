@@ -14,7 +14,9 @@ Speed: every field is linear in its deposits. Each frame deposits its weights on
 compiled numba loops, fused per frame for box coordinates; else a sparse product, O(N)); the block
 sums of deposits are turned into bin values only at the end, by one product of all blocks at once
 with banded matrices holding the kernel sampled at (bin - node) distances (the CDF's constant tail
-below the band is a prefix sum). The interpolation error is O(h^2 psi'') (tests/test_coarsegrain.py
+below the band is a prefix sum); with numba, one compiled pass groups the stored blocks into
+column panels and compiled loops do the banded products (numpy: scipy CSR products).
+The interpolation error is O(h^2 psi'') (tests/test_coarsegrain.py
 checks it against the exact kernel sum). Contact segments go through the kernel's CDF: a segment
 from y2 to y1 with weight q = f_a d_b / (y1 - y2) is a deposit +q at y2 and -q at y1 convolved with
 C; segments shorter than ``kernel.simpson_below * width`` use Simpson's rule on point deposits
@@ -86,20 +88,36 @@ class SubGrid:
         return out
 
 
-def band_matrix(fn, bins: np.ndarray, grid: SubGrid, half: float):
-    """CSR (bins x nodes) of fn(bin - node) on the nodes within ``half`` of each bin, and the
-    index of each bin's first node in the band (nodes below it have bin - node > half)."""
+def band_values(fn, bins: np.ndarray, grid: SubGrid, half: float):
+    """(vals (bins, L), start (bins,)): fn(bin - node) on the L nodes start[i] .. start[i] + L - 1
+    around each bin, which hold every node within ``half`` of it (nodes below the band have
+    bin - node > half)."""
+    start, u = _band_offsets(bins, grid, half)
+    return fn(u), start
+
+
+def _band_offsets(bins, grid: SubGrid, half: float):
     h = grid.spacing
     length = int(math.ceil(2 * half / h)) + 3
     length = min(length, grid.size)
     start = np.floor((bins - half - grid.origin) / h).astype(np.int64) - 1
     start = np.clip(start, 0, grid.size - length)
     idx = start[:, None] + np.arange(length)[None, :]
-    vals = fn(bins[:, None] - (grid.origin + h * idx))
-    nb = len(bins)
-    mat = sparse.csr_matrix((vals.ravel(), idx.ravel(), np.arange(0, nb * length + 1, length)),
-                            shape=(nb, grid.size))
-    return mat, start
+    return start, bins[:, None] - (grid.origin + h * idx)
+
+
+def _band_csr(vals: np.ndarray, start: np.ndarray, size: int):
+    nb, length = vals.shape
+    idx = start[:, None] + np.arange(length)[None, :]
+    return sparse.csr_matrix((vals.ravel(), idx.ravel(), np.arange(0, nb * length + 1, length)),
+                             shape=(nb, size))
+
+
+def band_matrix(fn, bins: np.ndarray, grid: SubGrid, half: float):
+    """CSR (bins x nodes) of fn(bin - node) on the nodes within ``half`` of each bin, and the
+    index of each bin's first node in the band (nodes below it have bin - node > half)."""
+    vals, start = band_values(fn, bins, grid, half)
+    return _band_csr(vals, start, grid.size), start
 
 
 def exact_point_sum(kernel: Kernel, bins, pos, weights, derivative=False):
@@ -156,20 +174,61 @@ class ProfileAccumulator:
         self.grid = SubGrid(lo, h, size)
         self.sums = FrameBlocks(max_blocks)  # deposits go straight into the block sums
         self.series = FrameSeries()  # small per-frame scalars for the autocorrelation (bounded)
-        self.lo_edges: list[float] = []
-        self.hi_edges: list[float] = []
-        self.wall_v: list[float] = []
+        # running sums (nothing here grows with the number of frames): span edges and gap over
+        # the frames that have both edges, the high wall's mean flow velocity, first/last step
+        self.edge_frames = 0
+        self._lo_sum = self._hi_sum = self._gap_sum = 0.0
+        self.wall_frames = 0
+        self._wall_v_sum = 0.0
+        self.first_step: int | None = None
+        self.last_step: int | None = None
         self.have_contacts = None
         self.have_virial = None
         self.have_spin = None
         self.layout: Layout | None = None
-        self.steps: list[int] = []
         self.grain_d = None
         self.rho_s = None
+        self._band_cache = None
+
+    # window means of the per-frame geometry (None without frames that have them)
+    @property
+    def lo_edge_mean(self) -> float | None:
+        return self._lo_sum / self.edge_frames if self.edge_frames else None
+
+    @property
+    def hi_edge_mean(self) -> float | None:
+        return self._hi_sum / self.edge_frames if self.edge_frames else None
+
+    @property
+    def gap_mean(self) -> float | None:
+        return self._gap_sum / self.edge_frames if self.edge_frames else None
+
+    @property
+    def wall_v_mean(self) -> float | None:
+        return self._wall_v_sum / self.wall_frames if self.wall_frames else None
+
+    # the former per-frame lists, as one-entry summaries (np.mean of them is the window mean;
+    # empty without data), kept for callers written for the lists
+    @property
+    def lo_edges(self) -> list[float]:
+        return [self.lo_edge_mean] if self.edge_frames else []
+
+    @property
+    def hi_edges(self) -> list[float]:
+        return [self.hi_edge_mean] if self.edge_frames else []
 
     @property
     def gaps(self) -> list[float]:
-        return [b - a for a, b in zip(self.lo_edges, self.hi_edges, strict=False)]
+        return [self.gap_mean] if self.edge_frames else []
+
+    @property
+    def wall_v(self) -> list[float]:
+        return [self.wall_v_mean] if self.wall_frames else []
+
+    @property
+    def steps(self) -> list[int]:
+        """[first step, last step] of the window (empty before the first frame)."""
+        return [] if self.first_step is None else [self.first_step, self.last_step]
 
     # ---------------------------------------------------------------- per frame
     def add(self, atoms: Frame, contacts: Frame | None) -> None:
@@ -204,14 +263,12 @@ class ProfileAccumulator:
                             f"(type {g.flowing_type})")
         # contacts are checked before anything is deposited: a bad frame leaves no partial sums
         rows1 = self._contact_rows(atoms, contacts) if contacts is not None else None
-        if lo is not None and hi is not None:
-            self.lo_edges.append(lo)
-            self.hi_edges.append(hi)
         ihigh = np.flatnonzero(typ == g.high_wall_type)
+        wall_v = None
         if ihigh.size and not g.surface:
             vh = fr.vectors(np.stack([atoms.col("v" + "xyz"[a])[ihigh] for a in range(dim)],
                                      axis=1), ihigh)
-            self.wall_v.append(float(vh[:, co.flow_axis].mean()))
+            wall_v = float(vh[:, co.flow_axis].mean())
         out = self.sums.target((grid.size, lay.width))  # this frame's block sums
         # numba + box coordinates: one compiled loop; otherwise the general numpy route
         fused = deposit.HAVE_NUMBA and type(fr) is CartesianFrame and not co.flow_power
@@ -238,7 +295,17 @@ class ProfileAccumulator:
             totals += list(fd_sum)
         self.sums.commit()
         self.series.append(totals)
-        self.steps.append(atoms.step)
+        if lo is not None and hi is not None:
+            self.edge_frames += 1
+            self._lo_sum += lo
+            self._hi_sum += hi
+            self._gap_sum += hi - lo
+        if wall_v is not None:
+            self.wall_frames += 1
+            self._wall_v_sum += wall_v
+        if self.first_step is None:
+            self.first_step = atoms.step
+        self.last_step = atoms.step
 
     def _first_grains(self, r, m):
         if self.grain_d is None:
@@ -343,55 +410,88 @@ class ProfileAccumulator:
             warnings.warn(f"averaging window of {self.sums.frames} frames holds fewer than 5 "
                           f"blocks of 3 tau_int ({tau:.1f} frames): errors may be underestimated",
                           stacklevel=2)
-        blocks = self.sums.block_means(length)
-        deps = np.concatenate([self.sums.mean()[None], blocks])
-        raws = self._raw(deps, bins)
-        derived = [self._derive(r, bins) for r in raws]
-        mean, per_block = derived[0], derived[1:]
-        if per_block:  # one standard_error call over all columns: (blocks, columns, bins)
-            keys = list(mean)
-            se = standard_error(np.stack([np.stack([pb[k] for k in keys]) for pb in per_block]))
+        raw, nblocks = self._raw(bins, length)
+        derived = self._derive(raw, bins)  # every column (1 + blocks, bins): mean, then blocks
+        mean = {k: v[0] for k, v in derived.items()}
+        if nblocks:  # one standard_error call over all columns: (blocks, columns, bins)
+            keys = list(derived)
+            se = standard_error(np.stack([derived[k][1:] for k in keys], axis=1))
             err = dict(zip(keys, se, strict=True))
         else:
             err = {k: np.full_like(mean[k], np.nan) for k in mean}
         info = {"tau_int_frames": tau, "block_frames": max(length, self.sums.block_len),
-                "blocks": len(blocks)}
+                "blocks": nblocks}
         return mean, err, info
 
-    def _raw(self, deps: np.ndarray, bins: np.ndarray) -> list[dict[str, np.ndarray]]:
-        """Bin values of the raw sums of every (mean or block) deposit in ``deps``, (B, nodes, ch):
-        one banded product for all of them."""
-        lay, kern, grid = self.layout, self.kernel, self.grid
-        nblk, size = deps.shape[0], grid.size
-        half = kern.cutoff + 2 * grid.spacing
-        x = np.ascontiguousarray(deps.transpose(1, 0, 2))  # (nodes, B, ch)
-        npt = len(lay.point)
+    def _bands(self, bins: np.ndarray):
+        """Kernel samples (value, gradient, CDF) on every bin's band of nodes and the band
+        starts; cached on the accumulator for repeated calls with the same bins."""
+        key = bins.tobytes()
+        if self._band_cache is not None and self._band_cache[0] == key:
+            return self._band_cache[1]
+        kern, grid = self.kernel, self.grid
+        start, u = _band_offsets(bins, grid, kern.cutoff + 2 * grid.spacing)
+        vals = [kern.node_value(u, grid.spacing), kern.gradient(u, grid.spacing)]
+        if self.layout.cdf:
+            vals.append(kern.cdf(u))
+        bands = (vals, start)
+        self._band_cache = (key, bands)
+        return bands
 
-        def apply(mat, cols):
-            sub = x[:, :, cols].reshape(size, -1)
-            return np.asarray(mat @ sub).reshape(len(bins), nblk, -1)
+    def _raw(self, bins: np.ndarray, length: int):
+        """(raw sums: name -> (1 + blocks, bins), number of blocks): the bin values of the window
+        mean (row 0) and of the means of consecutive complete blocks of ``length`` frames (a
+        trailing partial block is left out), banded products for all of them at once."""
+        lay, grid, sums = self.layout, self.grid, self.sums
+        vals_, start = self._bands(bins)
+        npt, ncdf, nbins = len(lay.point), len(lay.cdf), len(bins)
+        group = max(1, math.ceil(length / sums.block_len))
+        if deposit.HAVE_NUMBA:  # the block layout and the banded products in compiled loops
+            stored = sums.blocks
+            ngroups = len(stored) // group
+            # column panels of (nodes, channels, 1 + blocks), straight from the block sums
+            panels, prefix = deposit.block_layout(stored, sums.target((grid.size, lay.width)),
+                                                  sums.frames, group, ngroups,
+                                                  group * sums.block_len, npt, lay.grad)
+            vals, grads, cdfv = deposit.band_products(panels, start, vals_[0], vals_[1],
+                                                      vals_[2] if ncdf else vals_[0], npt,
+                                                      ncdf, 1 + ngroups)
+            if ncdf:
+                cdfv += prefix[start]
+            # (channels, 1 + blocks, bins)
+            vals, grads, cdfv = (np.ascontiguousarray(x.transpose(1, 2, 0))
+                                 for x in (vals, grads, cdfv))
+        else:  # numpy: (1 + blocks, nodes, ch) -> (nodes, 1 + blocks, ch), sparse products
+            deps = np.concatenate([sums.mean()[None], sums.block_means(length)])
+            ngroups = len(deps) - 1
+            nblk, size = deps.shape[0], grid.size
+            x = np.ascontiguousarray(deps.transpose(1, 0, 2))
 
-        vmat, _ = band_matrix(lambda u: kern.node_value(u, grid.spacing), bins, grid, half)
-        vals = apply(vmat, slice(0, npt))
-        dmat, _ = band_matrix(lambda u: kern.gradient(u, grid.spacing), bins, grid, half)
-        grads = apply(dmat, lay.grad)
-        if lay.cdf:
-            cmat, start = band_matrix(kern.cdf, bins, grid, half)
-            cdfv = apply(cmat, lay.sl_cdf)
-            sub = x[:, :, lay.sl_cdf]
-            prefix = np.concatenate([np.zeros((1,) + sub.shape[1:]), np.cumsum(sub, axis=0)])
-            cdfv += prefix[start]
-        out = []
-        for b in range(nblk):
-            raw = {name: vals[:, b, i] for name, i in lay.index.items()}
-            for i, name in enumerate(lay.cdf):
-                raw[name] = raw[name] + cdfv[:, b, i]
-            raw["grad_m"], raw["grad_f"] = grads[:, b, 0], grads[:, b, 1]
-            out.append(raw)
-        return out
+            def apply(v, cols):
+                sub = x[:, :, cols].reshape(size, -1)
+                prod = np.asarray(_band_csr(v, start, size) @ sub)
+                return prod.reshape(nbins, nblk, -1)
+
+            vals = apply(vals_[0], slice(0, npt))
+            grads = apply(vals_[1], lay.grad)
+            if ncdf:
+                cdfv = apply(vals_[2], lay.sl_cdf)
+                sub = x[:, :, lay.sl_cdf]
+                prefix = np.concatenate([np.zeros((1,) + sub.shape[1:]), np.cumsum(sub, axis=0)])
+                cdfv += prefix[start]
+            else:
+                cdfv = np.zeros((nbins, nblk, 0))
+            vals, grads, cdfv = (np.ascontiguousarray(v.transpose(2, 1, 0))
+                                 for v in (vals, grads, cdfv))
+        raw = {name: vals[i] for name, i in lay.index.items()}
+        for i, name in enumerate(lay.cdf):
+            raw[name] = raw[name] + cdfv[i]
+        raw["grad_m"], raw["grad_f"] = grads[0], grads[1]
+        return raw, ngroups
 
     def _derive(self, raw: dict[str, np.ndarray], bins: np.ndarray) -> dict[str, np.ndarray]:
-        """Continuum fields of one (block or window) mean of the raw profiles."""
+        """Continuum fields of (block or window) means of the raw profiles: arrays (bins,) or
+        (means, bins), elementwise (the thresholds are per mean: maxima along the last axis)."""
         dim, co = self.dim, self.coords
         ax = self.comps
         fa = ax[co.flow_axis]
@@ -399,7 +499,8 @@ class ProfileAccumulator:
         out: dict[str, np.ndarray] = {}
         with np.errstate(divide="ignore", invalid="ignore"):
             m = raw["m"]
-            rho = np.where(m > 1e-12 * max(m.max(), 1e-300), m, np.nan)
+            rho = np.where(m > 1e-12 * np.maximum(m.max(axis=-1, keepdims=True), 1e-300), m,
+                           np.nan)
             out["phi"] = raw["vol"] * scale
             out["rho"] = m * scale
             out["n"] = raw["n"] * scale
@@ -416,8 +517,8 @@ class ProfileAccumulator:
             out["vorticity"] = co.vorticity(ratio, rate)
             if self.have_spin:
                 inertia = raw["inertia"]
-                out["spin"] = raw["spin"] / np.where(
-                    inertia > 1e-12 * max(inertia.max(), 1e-300), inertia, np.nan)
+                big = 1e-12 * np.maximum(inertia.max(axis=-1, keepdims=True), 1e-300)
+                out["spin"] = raw["spin"] / np.where(inertia > big, inertia, np.nan)
 
             def sym(prefix, a, b):
                 key = f"{prefix}{a}{b}"

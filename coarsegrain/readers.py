@@ -263,7 +263,9 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
                      ) -> Iterator[Frame]:
     """Frames of a LAMMPS binary ``dump custom`` (format of tools/binary2txt.cpp, SMALLBIG build).
 
-    Only the newer format that stores column names (LAMMPS 2020 and later) is accepted.
+    Only the newer format that stores column names (LAMMPS 2020 and later) is accepted. The
+    magic string ``DUMPLOCAL`` (the runner's binary contact frames, dem_inputs/dumps.py: LAMMPS'
+    ``dump local`` writes no binary) gives frames of kind "local", any other one "atoms".
     """
     path = Path(path)
     try:
@@ -301,6 +303,7 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
         magic = take_str(-first)
         if not magic.startswith("DUMP"):
             raise DumpError(f"{path}: not a LAMMPS binary dump (magic {magic!r})")
+        kind = "local" if magic == "DUMPLOCAL" else "atoms"
         endian, revision = take("<ii")
         if endian != 1:
             raise DumpError(f"{path}: binary dump written with another byte order")
@@ -328,7 +331,8 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
             n = take("<i")
             if n < 0 or pos + 8 * n > len(raw):
                 raise DumpError(f"{path}: frame step {step}: truncated (atom data incomplete)")
-            chunks.append(np.frombuffer(raw, dtype="<f8", count=n, offset=pos))
+            if n:
+                chunks.append(np.frombuffer(raw, dtype="<f8", count=n, offset=pos))
             pos += 8 * n
         values = np.concatenate(chunks) if chunks else np.empty(0)
         if values.size != natoms * size_one:
@@ -342,7 +346,7 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
             data = np.asfortranarray(values.reshape(natoms, size_one))
         if names is None:
             names = _binary_names(path, columns)
-        yield Frame(step, "atoms", box, boundary, names, data, str(path))
+        yield Frame(step, kind, box, boundary, names, data, str(path))
 
 
 _COMPUTE_COLUMN = re.compile(r"c_([A-Za-z0-9_]+)\[(\d+)\]$")
@@ -413,13 +417,18 @@ def dump_files(directory: str | Path) -> tuple[list[Path], list[Path]]:
     """(atom dump files, contact dump files) of a directory, in step order of their names.
 
     A run directory (holding ``dumps/``) is looked into. Atom dumps are ``atoms.*`` (text, gzip or
-    ``.bin``), contact dumps ``contacts.*``.
+    ``.bin``), contact dumps ``contacts.*``; ``.columns`` sidecars and ``.partial`` files (being
+    written) are not dumps.
     """
     d = Path(directory)
     if (d / "dumps").is_dir():
         d = d / "dumps"
-    atoms = sorted((p for p in d.glob("atoms.*") if p.is_file()), key=_step_of_name)
-    contacts = sorted((p for p in d.glob("contacts.*") if p.is_file()), key=_step_of_name)
+
+    def found(prefix: str) -> list[Path]:
+        return sorted((p for p in d.glob(prefix + ".*") if p.is_file()
+                       and not p.name.endswith((".columns", ".partial"))), key=_step_of_name)
+
+    atoms, contacts = found("atoms"), found("contacts")
     if not atoms:
         raise DumpError(f"{d}: no atom dumps (atoms.<step>.dump[.gz] or atoms.*.bin)")
     return atoms, contacts

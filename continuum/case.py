@@ -78,9 +78,12 @@ _SECTIONS = {
 }
 _GRAIN_KEYS = {
     "polydispersity", "friction", "restitution", "stiffness", "tangential_stiffness_ratio",
+    "tangential_damping_ratio",
 }
 _MATERIAL_KEYS = {"d", "rho_s", "mu_s", "b", "mu_2", "I_0", "A", "phi"}
-_RUN_KEYS = {"strain", "time", "dumps", "seed", "np", "prepare_time", "transient_strain"}
+_RUN_KEYS = {"strain", "time", "dumps", "seed", "np", "prepare_time", "transient_strain",
+             "dump_format"}
+DUMP_FORMATS = ("binary", "text")  # run.dump_format (DEM frame files, docs/contracts.md)
 
 
 def _fail(source: str, key: str, value: Any, allowed: str) -> CaseError:
@@ -186,6 +189,7 @@ def validate_case(case: dict, source: str = "case") -> dict:
             raise _fail(source, "grains.restitution", e, "must be in (0, 1]")
         _number(grains, "stiffness", "grains.", source, positive=True)
         _number(grains, "tangential_stiffness_ratio", "grains.", source, positive=True)
+        _number(grains, "tangential_damping_ratio", "grains.", source, nonnegative=True)
 
     # material (continuum)
     if "material" in case:
@@ -235,6 +239,10 @@ def validate_case(case: dict, source: str = "case") -> dict:
             if key in run and (not isinstance(run[key], int) or isinstance(run[key], bool)
                                or run[key] < 1):
                 raise _fail(source, f"run.{key}", run[key], "must be a positive integer")
+        if "dump_format" in run:
+            if run["dump_format"] not in DUMP_FORMATS:
+                raise _fail(source, "run.dump_format", run["dump_format"],
+                            f"must be one of {', '.join(DUMP_FORMATS)}")
     return case
 
 

@@ -42,6 +42,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from continuum.case import CaseError, require
 
@@ -54,6 +55,7 @@ from .steady_state import RunSpec
 PHI_TARGET = {2: 0.80, 3: 0.58}
 DEFAULT_LZ = 4.0  # 3D: default periodic length along the axis (domain.L), in d
 SERVO_TOLERANCE = 0.03  # |<outer-ring pressure> / P - 1|
+SHEAR_STRESS_TOLERANCE = 0.03  # stress control: |<inner-ring shear stress> / tau - 1|
 SETTLED_TOLERANCE = 0.01  # outer radius range over the last 20 % of the preparation / gap
 TORQUE_TOLERANCE = 0.05  # |<T_inner + T_outer>| / |<T_inner>| (informational: transients)
 MOMENTUM_TOLERANCE = 1e-3  # |dL_flow + wall angular impulse| / sum |T_inner| dt
@@ -67,11 +69,20 @@ def check_case(case: dict, source: str) -> None:
     """Fail (CaseError naming the key and value) if this deck cannot run the case."""
     domain = require(case, "domain", ("r_inner", "r_outer"), source)
     loading = require(case, "loading", ("pressure",), source)
-    if "wall_omega" not in loading:
-        raise CaseError(f"{source}: key 'loading.shear_stress' = {loading.get('shear_stress')!r}"
-                        ": stress control is not implemented for annular_shear in the DEM deck: "
-                        "give loading.wall_omega")
-    if not loading["wall_omega"] > 0:
+    run = require(case, "run", ("dumps", "seed"), source)
+    if "shear_stress" in loading:  # stress control: the inner ring is driven by a torque
+        tau = loading["shear_stress"]
+        if case.get("engine") == "liggghts":
+            raise CaseError(f"{source}: key 'loading.shear_stress' = {tau!r}: annular stress "
+                            "control is implemented for engine lammps only")
+        if not tau > 0:
+            raise CaseError(f"{source}: key 'loading.shear_stress' = {tau!r}: must be > 0 for a "
+                            "DEM run (the inner wall is driven counter-clockwise)")
+        if "time" not in run and initial_wall_omega(case) == 0:
+            raise CaseError(f"{source}: key 'loading.shear_stress' = {tau!r}: give run.time (the "
+                            "rotation rate is not known before the run: no material mu(I) "
+                            "estimate above mu_s to turn run.strain into a time)")
+    elif not loading["wall_omega"] > 0:
         raise CaseError(f"{source}: key 'loading.wall_omega' = {loading['wall_omega']!r}: must "
                         "be > 0 for a DEM run (the inner wall turns counter-clockwise)")
     if domain["r_inner"] < 2:
@@ -85,10 +96,30 @@ def check_case(case: dict, source: str) -> None:
         raise CaseError(f"{source}: key 'domain.L' = {domain['L']!r}: the periodic length along "
                         "the axis must be >= 3 d")
     require(case, "grains", (), source)
-    run = require(case, "run", ("dumps", "seed"), source)
-    if "strain" not in run:
+    if "strain" not in run and "shear_stress" not in loading:
         raise CaseError(f"{source}: missing key 'run.strain' (annular_shear: measured strain "
                         "Omega r_inner t / (r_outer - r_inner))")
+
+
+def initial_wall_omega(case: dict) -> float:
+    """Stress control: the inner ring's starting rotation rate, that of the case's local law.
+
+    The torque balance r^2 tau = const gives mu(r) = mu_w (r_inner / r)^2, mu_w = tau/P (p
+    uniform); where mu > mu_s the law gives I(mu) and gamma_dot = r |d(v/r)/dr| = I sqrt(P/rho_s)/d,
+    so, with the outer wall at rest, Omega = int_{r_inner}^{r_outer} gamma_dot / r dr (simple
+    quadrature over the part with mu > mu_s). 0 without a material mu(I) law or below mu_s."""
+    loading, domain, material = case["loading"], case["domain"], deck.local_law(case)
+    P = float(loading["pressure"])
+    mu_w = loading["shear_stress"] / P
+    if material is None or mu_w <= material.mu_s:
+        return 0.0
+    r_in, r_out = float(domain["r_inner"]), float(domain["r_outer"])
+    r = np.linspace(r_in, min(r_out, r_in * math.sqrt(mu_w / material.mu_s)), 2001)
+    inertial = deck.local_inertial_number(case, mu_w * (r_in / r) ** 2)
+    if inertial is None:
+        return 0.0
+    rate = inertial * math.sqrt(P / material.rho_s) / material.d / r
+    return float(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(r)))
 
 
 def deck_parameters(case: dict, source: str = "case") -> dict:
@@ -97,7 +128,9 @@ def deck_parameters(case: dict, source: str = "case") -> dict:
     grains, domain, loading, run = case["grains"], case["domain"], case["loading"], case["run"]
     dim = case["dimension"]
     rho_s = case.get("material", {}).get("rho_s", 1.0)
-    P, omega = float(loading["pressure"]), float(loading["wall_omega"])
+    P = float(loading["pressure"])
+    stress_control = "shear_stress" in loading
+    omega = initial_wall_omega(case) if stress_control else float(loading["wall_omega"])
     law = contact_law(grains, P, dim, rho_s, source)
     r_in, r_out = float(domain["r_inner"]), float(domain["r_outer"])
     Lz = float(domain.get("L", DEFAULT_LZ)) if dim == 3 else 1.0
@@ -105,16 +138,19 @@ def deck_parameters(case: dict, source: str = "case") -> dict:
     gap = r_out - r_in
     area = math.pi * ((r_out - 0.5) ** 2 - (r_in + 0.5) ** 2) * Lz
     n_flow = round(PHI_TARGET[dim] * area / mean_grain_mass(delta, 1.0, dim))
-    V = omega * r_in  # inner wall speed
+    V = omega * r_in  # inner wall speed (stress control: at the start)
     prepare_time = run.get("prepare_time", 10.0 * math.sqrt(gap))
-    steps = deck.phase_steps(law.dt, prepare_time, run["strain"] * gap / V, run["dumps"])
+    measured_time = run["time"] if stress_control and "time" in run else run["strain"] * gap / V
+    steps = deck.phase_steps(law.dt, prepare_time, measured_time, run["dumps"])
     return {
         "case_name": case["name"], "dimension": dim, "rho_s": rho_s, "pressure": P,
         "stress_unit": P, "wall_omega": omega, "wall_velocity": V, "r_inner": r_in,
         "r_outer": r_out, "gap": gap, "Lz": Lz, "n_flow": n_flow, "polydispersity": delta,
         "seed": run["seed"], "dumps": run["dumps"], **steps,
         "strain": steps["shear_steps"] * law.dt * V / gap,
-        "rotation_period": 2 * math.pi / omega,
+        "measured_time": steps["shear_steps"] * law.dt,
+        "stress_control": stress_control, "shear_stress": loading.get("shear_stress"),
+        "rotation_period": 2 * math.pi / omega if omega else math.inf,
         "outer_wall_grain_mass": mean_grain_mass(delta, rho_s, dim),
         "initial_temperature": INITIAL_TEMPERATURE * P / rho_s, "skin": 0.2 * (1 + delta),
         "damping_coeff": WALL_DAMPING * math.sqrt(rho_s * P),
@@ -142,12 +178,16 @@ def render(case: dict, out: Path, source: str = "case") -> dict:
     params["flow_mass"] = float(sum(grain_mass(d, params["rho_s"], dim)
                                     for d in grains.diameter[grains.kind == FLOW]))
     params["boundary"] = "f f p"
-    params["forces_replaced_types"] = [TOP_WALL]  # the outer servo replaces their forces
+    # the outer servo replaces their forces; the stress-controlled drive adds to the inner ring's
+    params["forces_replaced_types"] = [TOP_WALL] + ([BOTTOM_WALL] if params["stress_control"]
+                                                    else [])
     params["frame"] = ("axis = z through the box centre (x, y) = (0, 0); r, theta polar in x-y; "
                        "inner ring (type 2) at r_inner rotating at +wall_omega about +z, outer "
                        "ring (type 3) at R(t) under the pressure servo" +
                        (", z periodic length L" if dim == 3 else ""))
-    params["measured_label"] = f"shearing: strain {params['strain']:.3g}"
+    params["measured_label"] = f"shearing: strain {params['strain']:.3g}" if not params[
+        "stress_control"] else (f"shearing at inner-wall shear stress {params['shear_stress']:.4g}"
+                                f": time {params['measured_time']:.4g}")
     params["manifest"] = {
         "wall_omega": params["wall_omega"], "wall_velocity": params["wall_velocity"],
         "strain_rate_nominal": params["wall_velocity"] / params["gap"],
@@ -163,12 +203,79 @@ def render(case: dict, out: Path, source: str = "case") -> dict:
         params["manifest"]["L"] = params["Lz"]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    extra = drive_values(params, grains)
+    if params["stress_control"]:  # wall_omega & co: replaced by the measured ones after the run
+        params["manifest"].update(control="stress", shear_stress=params["shear_stress"],
+                                  wall_omega_initial=params["wall_omega"],
+                                  inner_body=extra.pop("inner_body"))
+        params["manifest"]["measured_phase"] = {"time": params["measured_time"]}
+        params["restart_companions"] = ".rigid"  # fix rigid's body state beside each restart
+        (out / INNER_BODY_FILE).write_text(params["manifest"]["inner_body"]["infile"])
     write_lammps_data(grains, out / "data.initial",
                       f"annular shear, case {case['name']}, seed {params['seed']} (dem_inputs)")
     # decks by engine (case "engine"; the runner sets it to the engine it runs)
     write_decks = liggghts.write_decks if case.get("engine") == "liggghts" else deck.write_decks
-    write_decks(out, "annular_shear", params, {})
+    write_decks(out, "annular_shear", params, extra)
     return params
+
+
+INNER_BODY_FILE = "inner_body.rigid"  # fix rigid infile of the torque-driven inner ring
+
+
+def drive_values(params: dict, grains) -> dict:
+    """Deck text of the inner ring's drive and the strain it gives.
+
+    Velocity control: ``fix move rotate`` at Omega. Stress control: the ring is one rigid body
+    (``fix rigid single``, translation off, rotation about z only) turned by the torque
+    T = 2 pi r_inner^2 tau L_z, applied as equal tangential forces T / (n r) on its n grains
+    (``fix addforce``, which both LAMMPS builds have). Its centre of mass is set on the axis and
+    its moment of inertia about it, I = sum m (r^2 + INERTIA a^2), by the body file (``infile``),
+    since the polydisperse ring's own centre of mass is off the axis by ~0.1 d and it would
+    otherwise turn about that point; the file also starts it at Omega_0 (angular momentum
+    I Omega_0). LAMMPS writes the body's state beside every restart (``<restart>.rigid``): a
+    continuation reads it. Strain: Omega r_inner t / gap (stress control: the running mean of the
+    ring's Omega, for progress; checks() recomputes it from the averaged records)."""
+    law, r_in, gap = params["contact_law"], params["r_inner"], params["gap"]
+    if not params["stress_control"]:
+        return {"inner_drive": "# rigid rotation of the inner ring about the axis: period 2 pi / "
+                "Omega; fix move sets positions,\n# velocities and spins (omega_z = Omega), and "
+                "leaves the ring's forces as the contacts make them\n"
+                "fix             inner_rotate inner_ring move rotate 0.0 0.0 0.0 0.0 0.0 1.0 "
+                f"{deck.fmt(params['rotation_period'])}",
+                "strain_expression": f"step*{deck.fmt(law['dt'])}*"
+                f"{deck.fmt(params['wall_velocity'])}/{deck.fmt(gap)}"}
+    dim, rho_s = params["dimension"], params["rho_s"]
+    ring = grains.kind == BOTTOM_WALL
+    x, y, d = grains.x[ring], grains.y[ring], grains.diameter[ring]
+    z = grains.z[ring] if grains.z is not None else np.zeros(len(x))
+    m = np.array([grain_mass(di, rho_s, dim) for di in d])
+    spin = INERTIA[dim] * m * (d / 2) ** 2
+    I_zz = float(np.sum(m * (x**2 + y**2) + spin))
+    I_perp = float(0.5 * I_zz + np.sum(m * (z - z.mean()) ** 2))  # inert: no x, y rotation
+    torque = 2 * math.pi * r_in**2 * params["shear_stress"] * params["Lz"]
+    n_inner = int(ring.sum())
+    line = [1, float(m.sum()), 0.0, 0.0, float(z.mean()), I_perp, I_perp, I_zz, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, I_zz * params["wall_omega"], 0, 0, 0]
+    infile = ("# inner ring (type 2): one rigid body, centre on the axis, I_zz about it "
+              "(dem_inputs.annular_shear)\n1\n" + " ".join(f"{v:.16g}" for v in line) + "\n")
+    planar = "fix             planar_rigid all enforce2d\n" if dim == 2 else ""
+    drive = (
+        "# stress control: the inner ring is one rigid body turned by the torque T = 2 pi "
+        "r_inner^2 tau L_z\n"
+        f"# = {deck.fmt(torque)} (tau = {deck.fmt(params['shear_stress'])}), as equal tangential "
+        f"forces T / (n r) on its n = {n_inner} grains\n"
+        f"variable        drive_ft atom {deck.fmt(torque / n_inner)}/(v_rad*v_rad)\n"
+        "variable        drive_fx atom -v_drive_ft*y\n"
+        "variable        drive_fy atom v_drive_ft*x\n"
+        "fix             inner_drive inner_ring addforce v_drive_fx v_drive_fy 0.0\n"
+        "fix             inner_body inner_ring rigid single force * off off off torque * off off "
+        f"on infile {INNER_BODY_FILE}\n{planar}"
+        "fix             inner_omega_run all ave/time 1 1 1 c_inner_ave ave running")
+    return {"inner_drive": drive,
+            "strain_expression": f"f_inner_omega_run*step*{deck.fmt(law['dt'])}*"
+            f"{deck.fmt(r_in)}/{deck.fmt(gap)}",
+            "inner_body": {"infile": infile, "mass": float(m.sum()), "I_zz": I_zz,
+                           "torque": torque, "n_grains": n_inner}}
 
 
 def _momentum_residual(thermo, params) -> float:
@@ -187,6 +294,8 @@ def _second_half(thermo):
 
 def checks(out: Path, params: dict) -> tuple[dict, dict]:
     """Ring rigidity, preparation, servo and torque-balance checks; torques, stresses, R."""
+    if params["stress_control"]:
+        _measured_strain(out, params)
     thermo, prepare = deck.read_thermo(out)
     P, omega = params["pressure"], params["wall_omega"]
     r_in = params["r_inner"]
@@ -197,8 +306,12 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
     T_in_late, T_out_late = late["torque_inner"].mean(), late["torque_outer"].mean()
     tau_in = -T_in / (2 * math.pi * r_in**2)
     sigma_in = -thermo["radial_force_inner"].mean() / (2 * math.pi * r_in)
-    omega_dev = max(abs(thermo["inner_omega_max"] - omega).max(),
-                    abs(thermo["inner_omega_min"] - omega).max()) / omega
+    if params["stress_control"]:  # one rigid body: every grain at the same Omega(t)
+        omega_dev = (thermo["inner_omega_max"] - thermo["inner_omega_min"]).max() / max(
+            thermo["inner_omega_mean"].abs().max(), 1e-12)
+    else:
+        omega_dev = max(abs(thermo["inner_omega_max"] - omega).max(),
+                        abs(thermo["inner_omega_min"] - omega).max()) / omega
     result = {
         "inner_rigidity_r": deck.check(thermo["inner_r_spread"].max(), deck.RIGIDITY_TOLERANCE,
                                        "max spread of inner-ring grain radii (d)"),
@@ -235,7 +348,38 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
         "mu_wall_local": float(tau_in / sigma_in) if sigma_in else float("nan"),
         "angular_momentum_flow_last": float(thermo["flow_lz"].iloc[-1]),
     }
+    if params["stress_control"]:
+        tau = params["shear_stress"]
+        result["shear_stress_control"] = deck.mean_check(
+            -thermo["torque_inner"] / (2 * math.pi * r_in**2), tau, SHEAR_STRESS_TOLERANCE,
+            "|time-mean shear stress of the grains on the inner ring / loading.shear_stress - 1|"
+            " (<= max(tolerance, 3 errors))")
+        Omega = float(thermo["inner_omega_mean"].mean())  # every step of the measured phase
+        V = Omega * r_in
+        measured.update(wall_omega_mean=Omega,
+                        wall_omega_last=float(thermo["inner_omega_mean"].iloc[-1]),
+                        strain=float(thermo["strain"].iloc[-1]))
+        # manifest keys known only after the run (the runner merges them into manifest.json)
+        params["manifest_measured"] = {
+            "wall_omega": Omega, "wall_velocity": V,
+            "strain_rate_nominal": V / params["gap"],
+            "inertial_number_nominal": V / params["gap"] * math.sqrt(params["rho_s"] / P),
+            "measured_phase": {"strain": float(thermo["strain"].iloc[-1])}}
     return result, measured
+
+
+def _measured_strain(out: Path, params: dict) -> None:
+    """Stress control: thermo.csv's strain = r_inner / gap x the ring's rotation angle, the sum
+    of its rotation rate averaged over every step between records times their time span (exact
+    over a continued run too; the deck's column is a running estimate for progress only)."""
+    path = Path(out) / "thermo.csv"
+    thermo = pd.read_csv(path)
+    span = np.diff(np.concatenate(([0], thermo["step"].to_numpy()))) * params["contact_law"]["dt"]
+    thermo["strain"] = np.cumsum(thermo["inner_omega_mean"].to_numpy() * span) * params[
+        "r_inner"] / params["gap"]
+    tmp = path.with_name(path.name + ".partial")
+    thermo.to_csv(tmp, index=False)
+    tmp.replace(path)
 
 
 def progress_prepare(row: dict) -> str:

@@ -20,9 +20,10 @@ and ends with the restitution coefficient e = exp(-gamma_n*t_c/2). Inverting,
 gamma_n is set from the case's restitution for the MEAN grain pair (m_eff = <m>/2, <m> the mean
 grain mass of the size distribution), so e is exact for that pair and drifts slightly for others
 (smaller pairs bounce a little more, larger ones less). Tangential: spring kt = ratio*kn on the
-accumulated
-tangential displacement and dashpot gamma_t = gamma_n/2 (Silbert et al. 2001), capped by Coulomb
-friction |F_t| <= friction*|F_n|. Default ratio kt/kn: 1/2 for disks, 2/7 for spheres.
+accumulated tangential displacement and dashpot gamma_t = ratio_t*gamma_n
+(grains.tangential_damping_ratio, default 1/2), capped by Coulomb friction |F_t| <= friction*|F_n|
+(LIGGGHTS caps the spring alone: the engines' laws are identical for ratio_t = 0; docs/dem.md).
+Default ratio kt/kn: 1/2 for disks, 2/7 for spheres.
 
 The grains' stiffness in the case is kappa = kn/(P d^(dim-2)) (kn/P for disks, kn/(P d) for
 spheres);
@@ -40,6 +41,7 @@ from continuum.case import CaseError
 MIN_STIFFNESS = 1.0e4  # kn/(P d^(dim-2)) below this is not the rigid-grain limit: rejected
 STEPS_PER_CONTACT = 50  # dt = (shortest contact time)/50
 DEFAULT_KT_OVER_KN = {2: 0.5, 3: 2.0 / 7.0}
+DEFAULT_GAMMA_T_OVER_GAMMA_N = 0.5  # grains.tangential_damping_ratio
 
 
 def grain_mass(diameter: float, rho_s: float = 1.0, dimension: int = 2) -> float:
@@ -119,6 +121,7 @@ def contact_law(grains: dict, pressure: float, dimension: int, rho_s: float = 1.
     inertia_factor = 1.0 / (1.0 + (2.0 if dimension == 2 else 2.5))
     t_tangential = math.pi / math.sqrt(kt / (m_small_pair * inertia_factor))
     dt = min(t_normal, t_tangential) / STEPS_PER_CONTACT
-    return ContactLaw(kn=kn, kt=kt, gamma_n=gamma_n, gamma_t=gamma_n / 2.0,
+    damping_ratio = grains.get("tangential_damping_ratio", DEFAULT_GAMMA_T_OVER_GAMMA_N)
+    return ContactLaw(kn=kn, kt=kt, gamma_n=gamma_n, gamma_t=damping_ratio * gamma_n,
                       friction=float(grains["friction"]), restitution=float(grains["restitution"]),
                       contact_time_normal=t_normal, contact_time_tangential=t_tangential, dt=dt)

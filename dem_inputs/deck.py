@@ -53,6 +53,22 @@ def phase_steps(dt: float, prepare_time: float, measured_time: float, dumps: int
             "prepare_time": prepare_steps * dt}
 
 
+def restart_renames(companions: str, span_steps: str) -> dict:
+    """The ``@frames`` commands that publish a measured-phase restart: LAMMPS writes
+    ``shear.restart.partial`` (plus, per fix that keeps its state beside it, a companion
+    ``shear.restart.partial<suffix>``, e.g. ``.rigid`` of ``fix rigid ... infile``); the companions
+    are renamed first, then the restart itself, so a ``shear.restart.<step>`` is complete with its
+    companions. ``companions``: space-separated suffixes (geometry parameter
+    ``restart_companions``); ``span_steps``: the step distance of the restart that is removed."""
+    suffixes = companions.split()
+    renames = [f"mv shear.restart.partial{s} shear.restart.$(step){s}" for s in suffixes]
+    renames.append("mv shear.restart.partial shear.restart.$(step)")
+    return {"restart_rename_quoted": " ".join(f'"shell {c}"' for c in renames),
+            "restart_rename_lines": "\n".join(f"shell           {c}" for c in renames),
+            "restart_rm_companions": "".join(
+                f" shear.restart.$(step-{span_steps}){s}" for s in suffixes)}
+
+
 def snippets(values: dict, dimension: int) -> dict:
     """The shared snippets, rendered with ``values`` (which needs the contact law, rho_s, ...)."""
     values = dict(values)
@@ -70,6 +86,8 @@ def snippets(values: dict, dimension: int) -> dict:
     if "dump_every" in values:  # the restart file two restarts back is removed
         values["restart_span_steps"] = str(2 * int(values["restart_every_frames"])
                                            * int(values["dump_every"]))
+    values.update(restart_renames(values.get("restart_companions", ""),
+                                  values.get("restart_span_steps", "0")))
     for name in ("setup", "grains", "frames"):
         out[name] = DeckTemplate((TEMPLATES / f"shared_{name}.lammps").read_text()
                                  ).substitute(values)
@@ -92,6 +110,28 @@ def write_decks(out: Path, geometry: str, params: dict, extra: dict) -> None:
         text = DeckTemplate((TEMPLATES / f"{geometry}_{phase}.lammps").read_text()
                             ).substitute(values)
         (out / f"in.{phase}.lammps").write_text(text)
+
+
+def local_law(case: dict):
+    """The case's local mu(I) law and material (continuum.rheology.Material), or None without a
+    usable ``material`` section: stress control uses it for the wall's starting speed."""
+    from continuum.case import CaseError
+    from continuum.rheology import material_from_case
+
+    try:
+        return material_from_case(case, "local")
+    except CaseError:
+        return None
+
+
+def local_inertial_number(case: dict, mu) -> np.ndarray | None:
+    """I(mu) of the case's local law (0 where mu <= mu_s); None without a law or where mu reaches
+    Jop's mu_2 (no shear rate there)."""
+    material = local_law(case)
+    mu = np.asarray(mu, dtype=float)
+    if material is None or np.any(mu >= material.law.mu_max()):
+        return None
+    return material.law.inertial_number(mu)
 
 
 def mean_check(series, target: float, tolerance: float, what: str, n_errors: float = 3.0,
@@ -170,6 +210,7 @@ LEGACY_RULES = [  # (pattern, replacement): LAMMPS 22 Jul 2025 syntax -> 29 Sep 
     (re.compile(r" colname \S+ \S+"), ""),  # no dump_modify colname: the runner renames
     # the atom frames also go through dumps/raw (the runner writes the contract's names)
     (re.compile(r"dumps/atoms\.\*\.dump\.gz"), "dumps/raw/atoms.*.lammps.gz"),
+    (re.compile(r"dumps/atoms\.\*\.bin"), "dumps/raw/atoms.*.bin"),
 ]
 LEGACY_LEFTOVERS = {"colname": "dump_modify colname", "cutoff radius": "compute pair/local ... "
                     "cutoff radius", "radius^": "atom-style variables of radius",
@@ -207,13 +248,22 @@ def finalize_decks(out: Path, params: dict, syntax: str = "modern") -> None:
         path.write_text(text)
 
 
+def text_dumps(out: Path) -> None:
+    """``run.dump_format: text``: the measured-phase deck in ``out`` writes its atom frames as
+    gzip text (``dumps/atoms.*.dump.gz``) instead of LAMMPS binary (``dumps/atoms.*.bin``)."""
+    path = out / "in.shear.lammps"
+    path.write_text(path.read_text().replace("dumps/atoms.*.bin", "dumps/atoms.*.dump.gz"))
+
+
 def continuation_deck(shear: str, restart: str, thermo_file: str = "thermo.continue.raw.csv"
                       ) -> str:
     """The measured-phase deck ``shear`` (rendered text) turned into one that goes on from the
     restart file ``restart`` of that phase: that file instead of prepare.restart, no
-    reset_timestep and no ``velocity`` lines (the state is the restart's), thermo records into
-    ``thermo_file``. The frames to write come from the index variables first_frame/last_frame
-    (``-var`` on the command line). ValueError if ``shear`` is not such a deck."""
+    reset_timestep and no ``velocity`` lines (the state is the restart's), a ``fix rigid ...
+    infile`` reading the body state LAMMPS wrote beside it (``<restart>.rigid``), thermo
+    records into ``thermo_file``. The frames to write come from the index variables
+    first_frame/last_frame (``-var`` on the command line). ValueError if ``shear`` is not such
+    a deck."""
     lines, found = [], 0
     for line in shear.splitlines():
         word = line.split()[0] if line.split() else ""
@@ -221,6 +271,8 @@ def continuation_deck(shear: str, restart: str, thermo_file: str = "thermo.conti
             line, found = f"read_restart    {restart}", found + 1
         elif word == "reset_timestep" or word == "velocity":
             line = "# continuation: " + line
+        elif word == "fix" and " infile " in line:  # fix rigid: its body state beside the restart
+            line = re.sub(r"(\sinfile\s+)\S+", rf"\g<1>{restart}.rigid", line)
         lines.append(line.replace(" file thermo.raw.csv ", f" file {thermo_file} "))
     text = "\n".join(lines) + "\n"
     if found != 1 or f" file {thermo_file} " not in text or "first_frame" not in text:

@@ -38,8 +38,9 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from .dumps import CONTACT_COLUMNS, read_dump
+from .dumps import CONTACT_COLUMNS, frame_name, read_dump, write_binary_dump, write_contact_table
 from .engine import Engine, EngineError
 
 ENV_VAR = "DEM_INPUTS_LIGGGHTS"
@@ -165,7 +166,7 @@ def write_decks(out: Path, geometry: str, params: dict, extra: dict) -> None:
     :func:`deck_values`, the snippets ``@setup``, ``@grains``, ``@frames``
     (``templates/liggghts/shared_<name>.in``) and ``@planar``, and ``@common``
     (``<geometry>_common.in``, if any) rendered with all of these."""
-    from .deck import DeckTemplate, fmt
+    from .deck import RESTART_EVERY_FRAMES, DeckTemplate, fmt
 
     dimension = int(params.get("dimension", 2))
     values = {k: fmt(v) for k, v in params.items() if not isinstance(v, dict | list | tuple)}
@@ -176,6 +177,12 @@ def write_decks(out: Path, geometry: str, params: dict, extra: dict) -> None:
     values["dimension"] = str(dimension)
     values["planar"] = ("fix             planar all enforce2d" if dimension == 2
                         else "# 3D: no enforce2d")
+    # measured-phase restarts, as in the LAMMPS decks (deck.snippets): every
+    # restart_every_frames frames, the one two restarts back removed
+    every = int(values.setdefault("restart_every_frames", str(RESTART_EVERY_FRAMES)))
+    values["restart_keep_frames"] = str(2 * every)
+    if "dump_every" in values:
+        values["restart_span_steps"] = str(2 * every * int(values["dump_every"]))
     for name in ("setup", "grains", "frames"):
         values[name] = DeckTemplate(template("shared", name).read_text()).substitute(values)
     common = template(geometry, "common")
@@ -189,20 +196,31 @@ def write_decks(out: Path, geometry: str, params: dict, extra: dict) -> None:
         (out / f"in.{phase}.lammps").write_text(text)
 
 
+def continuation_deck(shear: str, restart: str) -> str:
+    """:func:`dem_inputs.deck.continuation_deck` for a LIGGGHTS measured-phase deck: the same
+    continuation (``restart`` instead of prepare.restart, no reset_timestep, no velocity lines,
+    thermo.continue.raw.csv, frames first_frame..last_frame), and the frames' ``compute
+    pair/gran/local`` moved before the deck's first ``run``: LIGGGHTS 3.8 refuses that compute
+    after a run at step > 0 except while the restart's fix data are still pending (before the first
+    run after read_restart)."""
+    from .deck import continuation_deck as lammps_continuation
+
+    lines = lammps_continuation(shear, restart).splitlines()
+    first_run = next(i for i, line in enumerate(lines) if line.split()[:1] == ["run"])
+    moved = [line for line in lines[first_run:]
+             if line.split()[:1] == ["compute"] and "pair/gran/local" in line.split()]
+    if moved:
+        lines = [line for line in lines if line not in moved]
+        lines[first_run:first_run] = ["# continuation: the frames' pair/gran/local compute "
+                                      "defined before the first run (LIGGGHTS 3.8)", *moved]
+    return "\n".join(lines) + "\n"
+
+
 def _periodic_lengths(header: dict) -> np.ndarray:
     """Lengths of the periodic box directions (0 for the others): 'ITEM: BOX BOUNDS pp ff pp'."""
     flags = header["box_line"].split()[3:6]
     return np.array([hi - lo if flag == "pp" else 0.0
                      for flag, (lo, hi) in zip(flags, header["box"], strict=True)])
-
-
-def _write_frame(path: Path, head: list[str], body: np.ndarray, fmt: list[str]) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    with gzip.open(tmp, "wt", compresslevel=6) as fh:
-        fh.write("\n".join(head) + "\n")
-        if len(body):
-            np.savetxt(fh, body, fmt=fmt)
-    os.replace(tmp, path)
 
 
 def convert_contacts(raw: Path, out: Path) -> int:
@@ -218,22 +236,25 @@ def convert_contacts(raw: Path, out: Path) -> int:
     d[:, periodic] -= lengths[periodic] * np.round(d[:, periodic] / lengths[periodic])
     body = np.column_stack([t["id1"].to_numpy(float).round(), t["id2"].to_numpy(float).round(),
                             d, t[["fx", "fy", "fz", "fnx", "fny", "fnz"]].to_numpy(float)])
-    head = ["ITEM: TIMESTEP", str(header["step"]), "ITEM: NUMBER OF ENTRIES",
-            str(header["count"]), header["box_line"]]
-    head += [f"{lo:.16e} {hi:.16e}" for lo, hi in header["box"]]
-    head.append("ITEM: ENTRIES " + " ".join(CONTACT_COLUMNS))
-    _write_frame(out, head, body, ["%d", "%d"] + ["%.12g"] * 9)
-    return len(body)
+    return write_contact_table(header, pd.DataFrame(body, columns=CONTACT_COLUMNS), out)
 
 
 def convert_atoms(raw: Path, out: Path) -> int:
-    """Contract atom dump from a raw LIGGGHTS frame: same values, contract column names, gzip."""
+    """Contract atom dump from a raw LIGGGHTS frame: same values, contract column names; LAMMPS'
+    binary layout for a ``.bin`` name (the values parsed once here: exact for the %.12g text),
+    else the text itself, gzip."""
     lines = raw.read_text().splitlines()
     columns = lines[8].split()[2:]
     if columns != ATOM_COLUMNS_RAW:
         raise ValueError(f"{raw}: atom columns {columns}, expected {ATOM_COLUMNS_RAW}")
     names = {f"c_virial[{k}]": name for k, name in enumerate(VIRIAL_NAMES, start=1)}
-    lines[8] = "ITEM: ATOMS " + " ".join(names.get(c, c) for c in columns)
+    columns = [names.get(c, c) for c in columns]
+    if out.name.endswith(".bin"):
+        header, table = read_dump(raw)
+        write_binary_dump(out, header["step"], columns, table.to_numpy(dtype=float),
+                          header["box"], " ".join(header["box_line"].split()[3:6]))
+        return header["count"]
+    lines[8] = "ITEM: ATOMS " + " ".join(columns)
     tmp = out.with_name(out.name + ".partial")
     with gzip.open(tmp, "wt", compresslevel=6) as fh:
         fh.write("\n".join(lines) + "\n")
@@ -241,8 +262,9 @@ def convert_atoms(raw: Path, out: Path) -> int:
     return int(lines[3])
 
 
-def convert_raw_dumps(dumps: Path) -> int:
-    """Convert every raw frame in ``dumps/raw`` into the contract's dumps; return the frames."""
+def convert_raw_dumps(dumps: Path, dump_format: str = "binary") -> int:
+    """Convert every raw frame in ``dumps/raw`` into the contract's dumps (``dump_format``:
+    binary ``<kind>.<step>.bin`` or text ``.dump.gz``); return the frames."""
     raw_dir = dumps / "raw"
     frames = 0
     for raw in sorted(raw_dir.glob("atoms.*.liggghts")):
@@ -251,8 +273,8 @@ def convert_raw_dumps(dumps: Path) -> int:
         if not contacts.is_file():
             raise ValueError(f"{contacts}: missing (LIGGGHTS wrote atoms but no contacts for step "
                              f"{step})")
-        convert_atoms(raw, dumps / f"atoms.{step}.dump.gz")
-        convert_contacts(contacts, dumps / f"contacts.{step}.dump.gz")
+        convert_atoms(raw, dumps / frame_name("atoms", int(step), dump_format))
+        convert_contacts(contacts, dumps / frame_name("contacts", int(step), dump_format))
         raw.unlink()
         contacts.unlink()
         frames += 1

@@ -17,9 +17,10 @@ t = strain H_nominal / V with ``run.dumps`` evenly spaced frames.
 
 shear_gravity reuses this module's deck with gravity on the flowing grains (``body_force``).
 
-Stress control (loading.shear_stress = tau instead of wall_velocity; LAMMPS only): the top wall is
-driven along x by the constant force tau A (shared equally by its equal-mass grains through the
-same fix aveforce that carries the normal load, so it stays rigid), the bottom wall stays fixed.
+Stress control (loading.shear_stress = tau instead of wall_velocity; LAMMPS and LIGGGHTS decks):
+the top wall is driven along x by the constant force tau A (shared equally by its equal-mass grains
+through the same fix aveforce that carries the normal load, so it stays rigid), the bottom wall
+stays fixed.
 The wall starts at V0 = I0 H sqrt(P/rho_s), I0 from the case's local mu(I) law at mu = tau/P (0
 without a material section or below mu_s); the measured phase lasts ``run.time`` (or
 ``run.strain`` H / V0). The wall velocity is measured: thermo ``top_vx`` (average over every step),
@@ -69,10 +70,7 @@ def check_case(case: dict, source: str) -> None:
     domain = require(case, "domain", ("H", "L"), source)
     loading = require(case, "loading", ("pressure",), source)
     run = require(case, "run", ("dumps", "seed"), source)
-    if "shear_stress" in loading:  # stress control
-        if case.get("engine") == "liggghts":
-            raise CaseError(f"{source}: key 'loading.shear_stress' = {loading['shear_stress']!r}: "
-                            "stress control is implemented for engine lammps only")
+    if "shear_stress" in loading:  # stress control (LAMMPS and LIGGGHTS decks)
         if "time" not in run and initial_wall_velocity(case) == 0:
             raise CaseError(f"{source}: key 'loading.shear_stress' = {loading['shear_stress']!r}"
                             ": give run.time (the wall velocity is not known before the run: no "
@@ -89,21 +87,15 @@ def check_case(case: dict, source: str) -> None:
 
 
 def initial_wall_velocity(case: dict) -> float:
-    """Stress control: V0 = I H sqrt(P/rho_s), I from the case's local law mu(I) = tau/P
+    """Stress control: V0 = I H sqrt(P/rho_s) / d, I from the case's local law mu(I) = tau/P
     (mu_s + b I, or mu_s + (mu_2 - mu_s)/(I_0/I + 1)); 0 without one or below mu_s."""
-    material, loading = case.get("material", {}), case["loading"]
-    mu = loading["shear_stress"] / loading["pressure"]
-    mu_s = material.get("mu_s")
-    if mu_s is None or mu <= mu_s:
+    loading = case["loading"]
+    inertial = deck.local_inertial_number(case, loading["shear_stress"] / loading["pressure"])
+    if inertial is None:
         return 0.0
-    if "b" in material:
-        inertial = (mu - mu_s) / material["b"]
-    elif "mu_2" in material and "I_0" in material and mu < material["mu_2"]:
-        inertial = material["I_0"] * (mu - mu_s) / (material["mu_2"] - mu)
-    else:
-        return 0.0
-    return inertial * case["domain"]["H"] * math.sqrt(
-        loading["pressure"] / material.get("rho_s", 1.0))
+    material = deck.local_law(case)
+    return float(inertial) * case["domain"]["H"] * math.sqrt(
+        loading["pressure"] / material.rho_s) / material.d
 
 
 def deck_parameters(case: dict, source: str = "case", gravity: float = 0.0) -> dict:
@@ -297,7 +289,8 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
             "wall_velocity": V, "strain_rate_nominal": V / params["H_nominal"],
             "inertial_number_nominal": V / params["H_nominal"]
             * math.sqrt(params["rho_s"] / params["pressure"]),
-            "measured_phase": {"strain": float(thermo["strain"].iloc[-1])}}
+            "measured_phase": {"strain": float(thermo["strain"].iloc[-1]),
+                               "time": float(thermo["time"].iloc[-1])}}  # extended runs too
     return result, measured
 
 

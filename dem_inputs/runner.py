@@ -50,8 +50,19 @@ from . import (
     steady_state,
     vertical_chute,
 )
-from .deck import check, continuation_deck, finalize_decks
-from .dumps import CONTACT_COLUMNS, read_dump, write_contact_dump
+from .deck import check, continuation_deck, finalize_decks, text_dumps
+from .dumps import (
+    CONTACT_COLUMNS,
+    SUFFIX,
+    dump_count,
+    dump_format,
+    frame_path,
+    frame_steps,
+    read_dump,
+    rename_binary_atoms,
+    write_contact_dump,
+    write_contact_table,
+)
 from .engine import Engine, EngineError, find_engine, run_engine
 
 # a new geometry = a new module here (interface: module docstring)
@@ -98,17 +109,11 @@ def render(case: dict, out: Path, source: str = "case") -> dict:
     case = validate_case(case, source)
     out = Path(out)
     params = geometry_module(case, source).render(case, out, source)
+    params["dump_format"] = dump_format(case)  # run.dump_format (docs/contracts.md)
+    if params["dump_format"] == "text":
+        text_dumps(out)
     write_case(case, out / "case.yaml")
     return params
-
-
-def _frame_steps(directory: Path, prefix: str) -> list[int]:
-    return sorted(int(p.name.split(".")[1]) for p in directory.glob(f"{prefix}.*.dump.gz"))
-
-
-def _atom_count(path: Path) -> int:
-    with gzip.open(path, "rt") as fh:
-        return int([next(fh) for _ in range(4)][3])
 
 
 def contact_force_balance(atoms: pd.DataFrame, contacts: pd.DataFrame,
@@ -153,8 +158,8 @@ def shear_checks(out: Path, params: dict, geometry) -> tuple[dict, dict]:
     thermo = pd.read_csv(out / "thermo.csv")
     n_total = params["n_grains"]
     finite = bool(np.isfinite(thermo.to_numpy(dtype=float)).all())
-    frames = _frame_steps(out / "dumps", "atoms")
-    counts = [_atom_count(out / "dumps" / f"atoms.{s}.dump.gz") for s in frames]
+    frames = frame_steps(out / "dumps", "atoms")
+    counts = [dump_count(frame_path(out / "dumps", "atoms", s)) for s in frames]
     checks = {
         "no_nan": {"value": finite, "pass": finite, "what": "every thermo.csv value is finite"},
         "lost_atoms": {"value": int(max((abs(c - n_total) for c in counts), default=n_total)),
@@ -165,8 +170,8 @@ def shear_checks(out: Path, params: dict, geometry) -> tuple[dict, dict]:
     checks["lost_atoms"]["pass"] = checks["lost_atoms"]["value"] == 0
     checks["dump_frames"]["pass"] = len(frames) == params["dumps"]
     if frames:
-        _, atoms = read_dump(out / "dumps" / f"atoms.{frames[-1]}.dump.gz")
-        _, contacts = read_dump(out / "dumps" / f"contacts.{frames[-1]}.dump.gz")
+        _, atoms = read_dump(frame_path(out / "dumps", "atoms", frames[-1]))
+        _, contacts = read_dump(frame_path(out / "dumps", "contacts", frames[-1]))
         checks["contact_force_balance"] = check(
             contact_force_balance(atoms, contacts, params["forces_replaced_types"],
                                   params.get("gravity_vector", (0.0, 0.0, 0.0)))
@@ -189,11 +194,19 @@ def restart_files(out: Path) -> list[tuple[int, Path]]:
     return sorted(found, reverse=True)
 
 
+def _remove_restart(path: Path) -> None:
+    """A restart file and its companions (``<file>.rigid`` of fix rigid; deck.restart_renames)."""
+    for p in [path, *path.parent.glob(path.name + ".*")]:
+        p.unlink(missing_ok=True)
+
+
 def _frame_files(dumps: Path, step: int) -> dict[str, list[Path]]:
-    """Contract and raw files of the frame at ``step`` (atoms, contacts)."""
-    return {"atoms": [dumps / f"atoms.{step}.dump.gz", dumps / "raw" / f"atoms.{step}.lammps.gz"],
-            "contacts": [dumps / f"contacts.{step}.dump.gz",
-                         dumps / "raw" / f"contacts.{step}.lammps.gz"]}
+    """Contract (binary or text) and raw files of the frame at ``step`` (atoms, contacts; raw:
+    LAMMPS text, LAMMPS binary atoms of legacy LAMMPS, LIGGGHTS)."""
+    return {kind: [dumps / f"{kind}.{step}{ext}" for ext in SUFFIX.values()]
+            + [dumps / "raw" / f"{kind}.{step}{ext}" for ext in (".lammps.gz", ".bin",
+                                                                  ".liggghts")]
+            for kind in ("atoms", "contacts")}
 
 
 def _frame_present(dumps: Path, step: int) -> bool:
@@ -241,13 +254,16 @@ def _merge_thermo(out: Path, max_step: int | None = None) -> pd.DataFrame:
     return table
 
 
+# legacy LAMMPS (no dump_modify colname): the contract's names of the virial columns
+VIRIAL_NAMES = {f"c_virial[{k}]": n for k, n in enumerate(("vxx", "vyy", "vzz", "vxy", "vxz",
+                                                           "vyz"), start=1)}
+
+
 def _legacy_atoms(raw: Path, out: Path) -> None:
     """Contract atom frame from a legacy-LAMMPS raw one (c_virial[k] -> vxx ...: no colname)."""
-    names = {f"c_virial[{k}]": n for k, n in enumerate(("vxx", "vyy", "vzz", "vxy", "vxz",
-                                                        "vyz"), start=1)}
     with gzip.open(raw, "rt") as fh:
         lines = fh.read().splitlines()
-    lines[8] = " ".join(names.get(w, w) for w in lines[8].split())
+    lines[8] = " ".join(VIRIAL_NAMES.get(w, w) for w in lines[8].split())
     tmp = out.with_name(out.name + ".partial")
     with gzip.open(tmp, "wt", compresslevel=6) as fh:
         fh.write("\n".join(lines) + "\n")
@@ -272,40 +288,32 @@ def _legacy_contacts(raw: Path, atoms_file: Path, out: Path) -> int:
     radsum = atoms.loc[i1, "radius"].to_numpy() + atoms.loc[i2, "radius"].to_numpy()
     touching = (d ** 2).sum(axis=1) < radsum ** 2
     t = t[touching]
-    t = t.assign(dx=d[touching, 0], dy=d[touching, 1], dz=d[touching, 2])
-    head = ["ITEM: TIMESTEP", str(header["step"]), "ITEM: NUMBER OF ENTRIES", str(len(t)),
-            header["box_line"]]
-    head += [f"{lo:.16e} {hi:.16e}" for lo, hi in header["box"]]
-    head.append("ITEM: ENTRIES " + " ".join(CONTACT_COLUMNS))
-    body = np.column_stack([t["id1"], t["id2"], t["dx"], t["dy"], t["dz"], t["fnx"] + t["ftx"],
-                            t["fny"] + t["fty"], t["fnz"] + t["ftz"], t["fnx"], t["fny"],
-                            t["fnz"]]) if len(t) else np.zeros((0, 11))
-    tmp = out.with_name(out.name + ".partial")
-    with gzip.open(tmp, "wt", compresslevel=6) as fh:
-        fh.write("\n".join(head) + "\n")
-        if len(body):
-            np.savetxt(fh, body, fmt=["%d", "%d"] + ["%.12g"] * 9)
-    os.replace(tmp, out)
-    return len(t)
+    t = t.assign(dx=d[touching, 0], dy=d[touching, 1], dz=d[touching, 2], fx=t["fnx"] + t["ftx"],
+                 fy=t["fny"] + t["fty"], fz=t["fnz"] + t["ftz"])
+    return write_contact_table(header, t[CONTACT_COLUMNS], out)
 
 
-def convert_raw_frames(dumps: Path, syntax: str = "modern") -> int:
+def convert_raw_frames(dumps: Path, syntax: str = "modern", dump_format: str = "binary") -> int:
     """Write the contract's frames from the LAMMPS raw ones in ``dumps/raw`` (and remove those):
-    contacts (normal + tangential summed), and for legacy LAMMPS the atom frames and branch
-    vectors too. Returns the number of contact frames."""
+    contacts (normal + tangential summed) as ``dump_format`` (binary: ``contacts.<step>.bin``,
+    text: ``contacts.<step>.dump.gz``), and for legacy LAMMPS the atom frames (contract column
+    names) and branch vectors too. Returns the number of contact frames."""
     raw_dir = dumps / "raw"
     if syntax == "legacy":
         for raw in sorted(raw_dir.glob("atoms.*.lammps.gz")):
             _legacy_atoms(raw, dumps / f"atoms.{raw.name.split('.')[1]}.dump.gz")
             raw.unlink()
+        for raw in sorted(raw_dir.glob("atoms.*.bin")):
+            rename_binary_atoms(raw, dumps / raw.name, VIRIAL_NAMES)
+            raw.unlink()
     n = 0
     for raw in sorted(raw_dir.glob("contacts.*.lammps.gz")):
-        step = raw.name.split(".")[1]
+        step = int(raw.name.split(".")[1])
+        contacts = dumps / f"contacts.{step}{SUFFIX[dump_format]}"
         if syntax == "legacy":
-            _legacy_contacts(raw, dumps / f"atoms.{step}.dump.gz",
-                             dumps / f"contacts.{step}.dump.gz")
+            _legacy_contacts(raw, frame_path(dumps, "atoms", step), contacts)
         else:
-            write_contact_dump(raw, dumps / f"contacts.{step}.dump.gz")
+            write_contact_dump(raw, contacts)
         raw.unlink()
         n += 1
     return n
@@ -324,14 +332,14 @@ def _truncate_run(out: Path, step: int) -> None:
         p.unlink()
     for s, path in restart_files(out):
         if s > step:
-            path.unlink()
-    (out / (RESTART_PREFIX + "partial")).unlink(missing_ok=True)
+            _remove_restart(path)
+    _remove_restart(out / (RESTART_PREFIX + "partial"))
     _merge_thermo(out, step)
 
 
 def _prune_restarts(out: Path, keep: int = 2) -> None:
     for _, path in restart_files(out)[keep:]:
-        path.unlink()
+        _remove_restart(path)
 
 
 def _with_dumps(params: dict, dumps: int) -> dict:
@@ -380,7 +388,8 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
         "seed": params["seed"], "dt": params["contact_law"]["dt"], "wall_clock_s": None,
         "status": "running", "np": np,
         "steps": {"prepare": params["prepare_steps"], "shear": params["shear_steps"]},
-        "dump_every": params["dump_every"], "thermo_every": params["thermo_every"],
+        "dump_every": params["dump_every"], "dump_format": params["dump_format"],
+        "thermo_every": params["thermo_every"],
         "measured_phase": {"start_step": 0, "end_step": params["shear_steps"]},
         "dimension": params["dimension"], "frame": params["frame"],
         "n_grains": params["n_grains"], "n_flow": params["n_flow"], "n_wall": params["n_wall"],
@@ -412,10 +421,6 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
         if eng.name == "lammps":  # processors grid; legacy LAMMPS: older syntax (docs/dem.md)
             finalize_decks(out, params, eng.syntax)
             manifest["engine_syntax"] = eng.syntax
-        elif resume:
-            raise EngineError(f"case '{case['name']}': continuing a run (--continue, "
-                              f"--extend-strain) needs engine lammps: the {eng.name} decks write "
-                              "no restart files in the measured phase")
         manifest["input_sha256"] = _sha256([out / n for n in (
             "case.yaml", "in.prepare.lammps", "in.shear.lammps", "data.initial")])
         if previous and previous.get("input_sha256") not in (None, manifest["input_sha256"]):
@@ -467,16 +472,18 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
         params = _with_dumps(params, target)
         manifest["steps"]["shear"] = params["shear_steps"]
         manifest["measured_phase"].update(end_step=params["shear_steps"], dumps=target)
-        if "strain" in manifest["measured_phase"]:
-            manifest["measured_phase"]["strain"] = params["strain"]
-        variables = {"first_frame": 1, "last_frame": target} if eng.name == "lammps" else None
+        for key, param in (("strain", "strain"), ("time", "measured_time")):
+            if key in manifest["measured_phase"]:  # the phase as now lengthened
+                manifest["measured_phase"][key] = params[param]
+        variables = {"first_frame": 1, "last_frame": target}  # both engines' decks (@frames)
         if point is None:
             for stale in ("dumps", ):
                 shutil.rmtree(out / stale, ignore_errors=True)
             (out / "dumps" / "raw").mkdir(parents=True)
-            for stale_file in ["thermo.csv", "thermo.continue.raw.csv", "in.continue.lammps"] + [
-                    p.name for _, p in restart_files(out)]:
+            for stale_file in ["thermo.csv", "thermo.continue.raw.csv", "in.continue.lammps"]:
                 (out / stale_file).unlink(missing_ok=True)
+            for stale in out.glob(RESTART_PREFIX + "*"):  # restarts and their companions
+                stale.unlink()
             _write_json(shear_record, {"sha256": shear_hash})
             _write_json(manifest_path, manifest)
             say(f"[{case['name']}] {params['measured_label']}, "
@@ -488,7 +495,7 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
         else:
             step, restart = point
             _truncate_run(out, step)
-            convert_raw_frames(out / "dumps", eng.syntax)
+            convert_raw_frames(out / "dumps", eng.syntax, params["dump_format"])
             first = step // params["dump_every"] + 1
             manifest["continued_from"] = {"restart": restart.name, "step": step,
                                           "first_frame": first}
@@ -497,22 +504,33 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
                     {"strain": extend_strain, "dumps": target})
             manifest["logs"]["continue"] = str(out / "log.continue.lammps")
             _write_json(manifest_path, manifest)
+            if eng.name == "liggghts":  # its pair/gran/local compute: before the first run
+                from .liggghts import continuation_deck as deck_to_continue
+            else:
+                deck_to_continue = continuation_deck
             (out / "in.continue.lammps").write_text(
-                continuation_deck((out / "in.shear.lammps").read_text(), restart.name))
+                deck_to_continue((out / "in.shear.lammps").read_text(), restart.name))
             if first <= target:
                 say(f"[{case['name']}] continuing from {restart.name}: frames {first}.."
                     f"{target} of {target}")
+                variables = {"first_frame": first, "last_frame": target}
+                if params.get("stress_control"):  # strain = wall displacement since the start
+                    kept = pd.read_csv(out / "thermo.csv")
+                    at = kept.loc[kept["step"] == step, "strain"]
+                    if at.empty:
+                        raise ValueError(f"{out / 'thermo.csv'}: no row at the restart's step "
+                                         f"{step}: cannot continue the measured strain")
+                    variables["strain_start"] = repr(float(at.iloc[0]))
                 run_engine(eng, "in.continue.lammps", "log.continue.lammps", out, np,
                            case["name"], out / "thermo.continue.raw.csv",
-                           geometry.progress_shear, say,
-                           variables={"first_frame": first, "last_frame": target})
+                           geometry.progress_shear, say, variables=variables)
             _merge_thermo(out)
         raw_dir = out / "dumps" / "raw"
         if eng.name == "liggghts":  # raw atom + contact frames -> contract dumps
             from .liggghts import convert_raw_dumps
 
-            convert_raw_dumps(out / "dumps")
-        convert_raw_frames(out / "dumps", eng.syntax)
+            convert_raw_dumps(out / "dumps", params["dump_format"])
+        convert_raw_frames(out / "dumps", eng.syntax, params["dump_format"])
         raw_dir.rmdir()
         _prune_restarts(out)
         checks, measured = shear_checks(out, params, geometry)

@@ -45,7 +45,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
-from .dumps import read_dump
+from .dumps import frame_path, frame_steps, read_dump
 
 N_WINDOWS = 10  # successive windows of the measured phase
 K_AGREE = 3.0  # a remaining window may deviate from their mean by at most K_AGREE errors
@@ -402,11 +402,10 @@ def assess_run(out: Path, case: dict, manifest: dict, spec: RunSpec | None = Non
     t = (thermo["step"].to_numpy(float) - s0) * dt
     series = {name: sign * thermo[col].to_numpy(float) for name, (col, sign) in spec.series.items()
               if col in thermo.columns}
-    steps = sorted(int(p.name.split(".")[1]) for p in (out / "dumps").glob("atoms.*.dump.gz"))
-    steps = [s for s in steps if s0 <= s <= s1]
+    steps = [s for s in frame_steps(out / "dumps", "atoms") if s0 <= s <= s1]
     frames = []
     for s in steps:
-        _, atoms = read_dump(out / "dumps" / f"atoms.{s}.dump.gz")
+        _, atoms = read_dump(frame_path(out / "dumps", "atoms", s))
         atoms = atoms[atoms["type"] == spec.flowing_type]
         frames.append((spec.coordinate(atoms), spec.velocity(atoms)))
     n = options.pop("n_windows", N_WINDOWS)

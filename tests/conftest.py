@@ -1,7 +1,7 @@
 """Shared pytest fixtures: real tiny DEM runs, each run once per test session into a temporary
 directory (the run directory of docs/contracts.md: manifest.json, thermo.csv,
-dumps/atoms.<step>.dump.gz, dumps/contacts.<step>.dump.gz, ...). Skipped when no LAMMPS
-executable is found.
+dumps/atoms.<step>.bin, dumps/contacts.<step>.bin (LAMMPS binary, the default run.dump_format),
+...). Skipped when no LAMMPS executable is found.
 
 - ``tiny_plane_shear_run``: tests/data/tiny_plane_shear.yaml (~250 disks, H = 12, L = 20, V = 1 so
   I ~ 0.08, strain 3, 20 frames; a few seconds on one core).

@@ -179,3 +179,118 @@ def test_bad_contact_frames_raise_before_any_deposit():
     with pytest.raises(DumpError, match="not in"):
         acc.add(atoms_frame(y), contacts_frame([1, 9], [2, 1], d, f))
     assert acc.sums.frames == 0 and (acc.sums._slab is None or not acc.sums._slab.any())
+
+
+def _held(obj, seen=None) -> dict[str, int]:
+    """What an object holds, by attribute path: numpy bytes (arrays and their bases), lengths of
+    lists / tuples / dicts, walked through plain attributes (no module or class objects)."""
+    seen = set() if seen is None else seen
+    out: dict[str, int] = {}
+
+    def walk(x, path):
+        if id(x) in seen or isinstance(x, (type, type(np))):
+            return
+        seen.add(id(x))
+        if isinstance(x, np.ndarray):
+            base = x if x.base is None else x.base
+            out[path] = base.nbytes if isinstance(base, np.ndarray) else x.nbytes
+        elif isinstance(x, (list, tuple, set)):
+            out[path + "#len"] = len(x)
+            for i, v in enumerate(x):
+                walk(v, f"{path}[{i}]")
+        elif isinstance(x, dict):
+            out[path + "#len"] = len(x)
+            for k, v in x.items():
+                walk(v, f"{path}.{k}")
+        elif hasattr(x, "__dict__") and not callable(x):
+            for k, v in vars(x).items():
+                walk(v, f"{path}.{k}")
+    walk(obj, "acc")
+    return out
+
+
+@pytest.mark.parametrize("with_contacts", [True, False])
+def test_accumulator_memory_is_flat_in_the_number_of_frames(with_contacts):
+    """Nothing an accumulator holds grows between 50 and 500 frames: block sums in one
+    preallocated slab (at most 2 max_blocks + 1 blocks), the autocorrelation series
+    preallocated (1024 rows; capped), running sums for the span edges, wall velocity and steps;
+    the window means of the per-frame geometry stay right."""
+    rng = np.random.default_rng(21)
+    n = 60
+    types = np.ones(n)
+    types[:6], types[6:12] = 2, 3
+    id1 = np.arange(1, n + 1)
+    id2 = id1 % n + 1
+    acc = ProfileAccumulator(profile_geometry("plane_shear"), make_kernel("gaussian", 1.0), 2,
+                             grid_lo=0, grid_hi=12, max_blocks=8)
+    held, gaps, walls = {}, [], []
+    for s in range(500):
+        y = rng.uniform(1, 9, n)
+        y[:6], y[6:12] = 0.0, 10.0 + 0.1 * rng.normal()
+        vx = rng.normal(size=n)
+        vx[6:12] = 1.0 + 0.01 * s
+        atoms = atoms_frame(y, vx=vx, types=types, step=10 * s)
+        contacts = (contacts_frame(id1, id2, rng.normal(0, 0.5, (n, 2)), rng.normal(size=(n, 2)),
+                                   10 * s) if with_contacts else None)
+        acc.add(atoms, contacts)
+        gaps.append(y[6:12].mean() - y[:6].mean())
+        walls.append(vx[6:12].mean())
+        if s + 1 in (50, 500):
+            held[s + 1] = _held(acc)
+    assert held[50] == held[500]
+    assert sum(v for k, v in held[500].items() if not k.endswith("#len")) < 8 << 20
+    # containers: channel names and indices of the layout only (fixed by the columns)
+    assert not any(k.endswith("#len") and v > 64 for k, v in held[500].items())
+    assert acc.sums.frames == 500 and acc.sums.block_len == 32 and len(acc.sums.blocks) <= 16
+    assert acc.gap_mean == pytest.approx(np.mean(gaps), rel=1e-12)
+    assert acc.wall_v_mean == pytest.approx(np.mean(walls), rel=1e-12)
+    assert acc.steps == [0, 4990] and acc.gaps == [acc.gap_mean]
+    mean, err, info = acc.fields(np.linspace(1, 9, 17))
+    assert info["blocks"] >= 2 and np.isfinite(mean["rho"]).all()
+
+
+@pytest.mark.skipif(not D.HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("nframes", [1, 7, 37, 150])
+def test_compiled_fields_equal_the_numpy_route(monkeypatch, nframes):
+    """End of window: the compiled block layout (groups, leftover blocks, partial block) and
+    panel products give the numpy route's sparse-product fields and errors (roundoff)."""
+    rng = np.random.default_rng(nframes)
+    n = 80
+    types = np.ones(n)
+    types[:8], types[8:16] = 2, 3
+    id1 = np.arange(1, n + 1)
+    id2 = (id1 + 2) % n + 1
+    frames = []
+    for s in range(nframes):
+        y = rng.uniform(1, 9, n)
+        y[:8], y[8:16] = 0.0, 10.0
+        atoms = atoms_frame(y, vx=rng.normal(size=n) + 0.1 * y, vy=rng.normal(size=n),
+                            types=types, step=s, radius=rng.uniform(0.4, 0.6, n))
+        frames.append((atoms, contacts_frame(id1, id2, rng.normal(0, 0.6, (n, 2)),
+                                             rng.normal(size=(n, 2)) + [0, 1], s)))
+    bins = np.linspace(0.5, 9.5, 37)
+    res = {}
+    for be in ("numba", "numpy"):
+        monkeypatch.setattr(D, "HAVE_NUMBA", be == "numba")
+        for kernel in (make_kernel("gaussian", 0.7), make_kernel("heaviside", 0.5)):
+            acc = ProfileAccumulator(profile_geometry("plane_shear"), kernel, 2, grid_lo=0,
+                                     grid_hi=10, max_blocks=8)
+            for a, c in frames:
+                acc.add(a, c)
+            res[be, kernel.name] = acc.fields(bins)
+    for name in ("gaussian", "heaviside"):
+        (m1, e1, i1), (m0, e0, i0) = res["numba", name], res["numpy", name]
+        # tau from the per-frame totals (contact sums: sequential vs BLAS dot, last bits)
+        assert i1["tau_int_frames"] == pytest.approx(i0["tau_int_frames"], rel=1e-12)
+        assert (i1["blocks"], i1["block_frames"]) == (i0["blocks"], i0["block_frames"])
+        for key, val in m0.items():
+            new = m1[key]
+            if key == "dv":  # sqrt of a variance that cancels to 0 in a bin holding one grain
+                new, val = new**2, val**2
+            scale = max(np.nanmax(np.abs(val)), 1e-300)
+            assert np.allclose(new, val, rtol=1e-10, atol=1e-12 * scale, equal_nan=True), key
+            if key == "dv":
+                continue
+            scale = max(np.nanmax(np.abs(e0[key])), 1e-300) if np.isfinite(e0[key]).any() else 1
+            assert np.allclose(e1[key], e0[key], rtol=1e-9, atol=1e-12 * scale,
+                               equal_nan=True), key

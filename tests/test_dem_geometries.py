@@ -16,16 +16,19 @@ import pytest
 
 from continuum.case import CaseError, load_case
 from dem_inputs import render, run_case
-from dem_inputs.dumps import read_dump
+from dem_inputs.dumps import frame_paths, read_dump
 
 DATA = Path(__file__).parent / "data"
 CASES = ["tiny_plane_shear_3d", "tiny_shear_gravity", "tiny_inclined_chute",
          "tiny_inclined_chute_3d", "tiny_vertical_chute", "tiny_annular", "tiny_annular_3d",
-         "tiny_plane_shear_stress"]
+         "tiny_plane_shear_stress", "tiny_annular_stress"]
 SERVO_WALL_TYPES = {"plane_shear": [3], "shear_gravity": [3], "vertical_chute": [3],
                     "inclined_chute": [], "annular_shear": [3]}  # equal-mass rigid servo walls
 _RUNS: dict[str, Path] = {}
-FAST_FLOWS = {"tiny_annular", "tiny_annular_3d", "tiny_plane_shear_stress"}
+FAST_FLOWS = {"tiny_annular", "tiny_annular_3d", "tiny_plane_shear_stress",
+              "tiny_annular_stress"}
+# grains whose dumped force a fix adds to besides the contacts (stress-controlled inner ring)
+DRIVEN_TYPES = {"tiny_annular_stress": [2]}
 
 
 @pytest.fixture(scope="session")
@@ -50,9 +53,7 @@ def geometry_run(tmp_path_factory):
 
 
 def frames(run_dir: Path, kind: str):
-    paths = sorted((run_dir / "dumps").glob(f"{kind}.*.dump.gz"),
-                   key=lambda p: int(p.name.split(".")[1]))
-    return [read_dump(p) for p in paths]
+    return [read_dump(p) for p in frame_paths(run_dir / "dumps", kind)]
 
 
 # ---- every geometry --------------------------------------------------------------------------
@@ -118,7 +119,8 @@ def test_contact_forces_add_up_to_grain_forces(geometry_run, name):
         np.add.at(sums, atoms.index.get_indexer(contacts["id2"]), -f)
         flow = (atoms["type"] == 1).to_numpy()
         sums[flow] += atoms["mass"].to_numpy()[flow, None] * gvec
-        keep = ~atoms["type"].isin(SERVO_WALL_TYPES[case["geometry"]]).to_numpy()
+        keep = ~atoms["type"].isin(SERVO_WALL_TYPES[case["geometry"]]
+                                   + DRIVEN_TYPES.get(name, [])).to_numpy()
         assert np.abs(sums[keep] - atoms[["fx", "fy", "fz"]].to_numpy()[keep]).max() < 1e-8
         # contacts are real overlaps (3D: branch vectors with a z part)
         r = atoms["radius"]
@@ -265,9 +267,10 @@ def test_stress_control_without_a_duration_is_refused(tmp_path):
     with pytest.raises(CaseError, match=r"'loading\.shear_stress' = 0\.35: give run\.time"):
         render(case, tmp_path / "run")
     assert not (tmp_path / "run").exists()
-    case["engine"] = "liggghts"
-    with pytest.raises(CaseError, match=r"engine lammps only"):
+    case["engine"] = "liggghts"  # same refusal (both engines have stress control)
+    with pytest.raises(CaseError, match=r"'loading\.shear_stress' = 0\.35: give run\.time"):
         render(case, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
 
 
 def test_annular_decks_are_centred_and_rotate_the_inner_ring(tmp_path):
@@ -392,3 +395,84 @@ def test_plane_shear_stress_control(geometry_run):
     # the strain is the wall's displacement / H: mean velocity x time / H
     assert meas["strain"] == pytest.approx(m["wall_velocity"] * t / case["domain"]["H"],
                                            rel=1e-3)
+
+
+# ---- annular shear under stress control -------------------------------------------------------
+
+@pytest.mark.dem
+def test_annular_stress_control(geometry_run):
+    """Torque-driven inner ring: one rigid body about the axis (every grain at r_inner, one
+    angular velocity = its spin), the grains' mean shear stress on it = the imposed tau (3 %)
+    and, exactly, (applied - grains' torque) x time = the ring's angular momentum change; the
+    measured rotation rate is the manifest's wall_omega, the strain its integral."""
+    case, m, out = geometry_run("tiny_annular_stress")
+    tau, r_in = case["loading"]["shear_stress"], case["domain"]["r_inner"]
+    gap = case["domain"]["r_outer"] - r_in
+    meas, body = m["measured"], m["inner_body"]
+    print("annular stress control:", meas, "Omega", m["wall_omega"], "Omega_0",
+          m["wall_omega_initial"])
+    assert meas["shear_stress_inner"] == pytest.approx(tau, rel=0.03)
+    assert m["control"] == "stress" and m["wall_omega"] > 0
+    assert body["torque"] == pytest.approx(2 * math.pi * r_in**2 * tau)
+    for _, atoms in frames(out, "atoms"):
+        ring = atoms[atoms["type"] == 2]
+        r, x, y = _polar(ring)
+        np.testing.assert_allclose(r, r_in, rtol=0, atol=1e-10)
+        spin = (x * ring["vy"] - y * ring["vx"]) / r**2
+        assert np.ptp(spin) < 1e-9 * abs(spin.mean())
+        np.testing.assert_allclose(ring["omegaz"], spin.mean(), rtol=1e-9)
+    thermo = pd.read_csv(out / "thermo.csv")
+    t = m["steps"]["shear"] * m["dt"]
+    omega_end = thermo["inner_omega_max"].iloc[-1]  # instantaneous, at the last record
+    impulse = (body["torque"] + meas["torque_inner"]) * t  # torque_inner: mean, every step
+    assert impulse == pytest.approx(body["I_zz"] * (omega_end - m["wall_omega_initial"]),
+                                    abs=2e-3 * body["torque"] * t)
+    assert m["wall_omega"] == pytest.approx(thermo["inner_omega_mean"].mean(), rel=1e-12)
+    assert m["wall_velocity"] == pytest.approx(m["wall_omega"] * r_in)
+    assert m["measured_phase"]["strain"] == pytest.approx(m["wall_omega"] * t * r_in / gap,
+                                                          rel=1e-9)
+    assert np.all(np.diff(thermo["strain"]) > 0)
+    # the local law's starting rate is the right size (the measured one within a factor 2)
+    assert 0.5 < m["wall_omega"] / m["wall_omega_initial"] < 2
+
+
+@pytest.mark.dem
+def test_annular_stress_control_continues_from_its_restart(geometry_run, tmp_path):
+    """A kill after frame 16 (restart at frame 10 with the rigid body's state beside it): --continue
+    redoes frames 11..20 from shear.restart.<step> and shear.restart.<step>.rigid; the ring goes
+    on at the rotation rate it had (continuous across the junction, the same as the uninterrupted
+    run to round-off at the first record) and the strain is continuous."""
+    import shutil
+
+    from dem_inputs.runner import restart_files
+
+    case, m, ref = geometry_run("tiny_annular_stress")
+    every = m["dump_every"]
+    assert [s for s, _ in restart_files(ref)] == [20 * every, 10 * every]
+    assert (ref / f"shear.restart.{10 * every}.rigid").is_file()
+    out = tmp_path / "killed"
+    shutil.copytree(ref, out)
+    (out / "manifest.json").unlink()
+    for suffix in ("", ".rigid"):
+        (out / f"shear.restart.{20 * every}{suffix}").unlink()
+    for path in frame_paths(out / "dumps", "atoms") + frame_paths(out / "dumps", "contacts"):
+        if int(path.name.split(".")[1]) > 16 * every:
+            path.unlink()
+    thermo = pd.read_csv(ref / "thermo.csv")
+    thermo[thermo["step"] <= 16 * every].to_csv(out / "thermo.raw.csv", index=False)
+    (out / "thermo.csv").unlink()
+    manifest = run_case(case, out, say=lambda line: None, resume=True)
+    assert manifest["status"] == "complete" and all(c["pass"] for c in manifest["checks"].values())
+    assert manifest["continued_from"]["step"] == 10 * every
+    assert f"infile shear.restart.{10 * every}.rigid" in (out / "in.continue.lammps").read_text()
+    assert len(frame_paths(out / "dumps", "atoms")) == 20
+    new = pd.read_csv(out / "thermo.csv")
+    assert (new["step"] == thermo["step"]).all()
+    junction = int(np.flatnonzero(new["step"] == 10 * every)[0])
+    first, old_first = new.iloc[junction + 1], thermo.iloc[junction + 1]
+    for column in ("inner_omega_mean", "torque_inner", "outer_r"):
+        assert first[column] == pytest.approx(old_first[column], rel=1e-6), column
+    np.testing.assert_allclose(new["strain"].iloc[:junction + 2],
+                               thermo["strain"].iloc[:junction + 2], rtol=1e-6)
+    assert manifest["measured_phase"]["strain"] == pytest.approx(
+        m["measured_phase"]["strain"], rel=0.05)

@@ -4,7 +4,6 @@ Tests marked ``dem`` use LAMMPS (the session fixture ``tiny_plane_shear_run`` of
 two-disk collision); the others are pure Python.
 """
 
-import gzip
 import json
 import math
 import os
@@ -17,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from continuum.case import CaseError, load_case
+from continuum.case import CaseError, load_case, validate_case
 from dem_inputs import DemRunError, render, run_case
 from dem_inputs.contact import (
     contact_law,
@@ -27,7 +26,7 @@ from dem_inputs.contact import (
     mean_grain_mass,
     restitution_from_damping,
 )
-from dem_inputs.dumps import read_dump
+from dem_inputs.dumps import frame_paths, read_dump
 from dem_inputs.engine import EngineError, find_engine, find_lammps
 
 ROOT = Path(__file__).parent.parent
@@ -40,9 +39,7 @@ def case():
 
 
 def frames(run_dir: Path, kind: str):
-    paths = sorted((run_dir / "dumps").glob(f"{kind}.*.dump.gz"),
-                   key=lambda p: int(p.name.split(".")[1]))
-    return [read_dump(p) for p in paths]
+    return [read_dump(p) for p in frame_paths(run_dir / "dumps", kind)]
 
 
 # ---- contact law ---------------------------------------------------------------------------
@@ -74,6 +71,22 @@ def test_timestep_resolves_the_smallest_contact(case):
     assert law.kt == pytest.approx(law.kn / 2)
     assert law.dt <= math.pi / math.sqrt(law.kt / (m_small_pair / 3)) / 50 * (1 + 1e-12)
     assert law.gamma_t == pytest.approx(law.gamma_n / 2)
+
+
+def test_tangential_damping_ratio_sets_gamma_t(case, tmp_path):
+    """grains.tangential_damping_ratio = gamma_t / gamma_n (0: no tangential dashpot, the law
+    LAMMPS and LIGGGHTS share); written into the deck's pair_style; a negative one is refused."""
+    for ratio in (0.0, 0.25):
+        case["grains"]["tangential_damping_ratio"] = ratio
+        law = contact_law(case["grains"], 1.0, 2)
+        assert law.gamma_t == pytest.approx(ratio * law.gamma_n, abs=1e-15)
+    params = render(case, tmp_path / "run")
+    pair = [line for line in (tmp_path / "run" / "in.shear.lammps").read_text().splitlines()
+            if line.startswith("pair_style")][0].split()
+    assert float(pair[5]) == pytest.approx(0.25 * params["contact_law"]["gamma_n"], rel=1e-9)
+    case["grains"]["tangential_damping_ratio"] = -0.1
+    with pytest.raises(CaseError, match=r"grains\.tangential_damping_ratio"):
+        validate_case(case, "case")
 
 
 def test_soft_grains_are_rejected(case, tmp_path):
@@ -361,9 +374,9 @@ def test_rerun_reuses_the_preparation(tiny_plane_shear_run, tmp_path, case):
     assert (out / "prepare.restart").stat().st_mtime_ns == restart_time
     assert any("preparation already done" in line for line in lines)
     # deterministic: the same shear phase from the same restart
-    with gzip.open(tiny_plane_shear_run / "dumps" / "atoms.140000.dump.gz", "rt") as a, \
-            gzip.open(out / "dumps" / "atoms.140000.dump.gz", "rt") as b:
-        assert a.read() == b.read()
+    for kind in ("atoms", "contacts"):
+        assert (tiny_plane_shear_run / "dumps" / f"{kind}.140000.bin").read_bytes() == \
+            (out / "dumps" / f"{kind}.140000.bin").read_bytes()
 
 
 def test_servo_check_allows_statistics_not_a_real_miss():

@@ -8,7 +8,9 @@ statistical error between the engines; for every other geometry (3D plane shear,
 gravity, inclined and vertical chutes, annular shear, 2D and 3D) a tiny run in both engines from
 the same data file: the geometry's checks pass, masses, thermo columns and the exact momentum
 balance hold, and the stresses set by the loading (servo pressure, weight on the base or walls,
-ring pressure) agree.
+ring pressure) agree. Restarts (--continue after a kill, --extend-strain) reproduce the
+uninterrupted LIGGGHTS run bit for bit; stress control (loading.shear_stress) holds the wall's
+exact momentum balance in both engines.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import pytest
 from continuum.case import load_case
 from dem_inputs import run_case
 from dem_inputs.contact import contact_law, mean_grain_mass
-from dem_inputs.dumps import read_dump
+from dem_inputs.dumps import frame_paths, read_dump
 from dem_inputs.engine import EngineError, find_engine, find_lammps
 from dem_inputs.liggghts import find_liggghts, is_prime, liggghts_seed
 
@@ -168,9 +170,12 @@ def test_liggghts_run_is_complete_and_in_the_contract_format(engine_runs):
     assert manifest["engine_version"].startswith("LIGGGHTS")
     assert all(c["pass"] for c in manifest["checks"].values() if not c.get("informational"))
     assert manifest["checks"]["pressure_servo"]["value"] < 0.03
-    step = sorted(int(p.name.split(".")[1]) for p in (run / "dumps").glob("atoms.*.dump.gz"))[-1]
-    _, atoms = read_dump(run / "dumps" / f"atoms.{step}.dump.gz")
-    _, contacts = read_dump(run / "dumps" / f"contacts.{step}.dump.gz")
+    # binary frames by default (the runner converts LIGGGHTS' raw text frames)
+    assert manifest["dump_format"] == "binary"
+    atom_files = frame_paths(run / "dumps", "atoms")
+    assert len(atom_files) == 40 and all(p.name.endswith(".bin") for p in atom_files)
+    _, atoms = read_dump(atom_files[-1])
+    _, contacts = read_dump(frame_paths(run / "dumps", "contacts")[-1])
     assert list(atoms.columns[:19]) == ["id", "type", "radius", "mass", "x", "y", "z", "vx", "vy",
                                         "vz", "omegax", "omegay", "omegaz", "vxx", "vyy", "vzz",
                                         "vxy", "vxz", "vyz"]
@@ -186,11 +191,11 @@ def test_liggghts_run_is_complete_and_in_the_contract_format(engine_runs):
 def test_liggghts_contact_forces_add_up_to_grain_forces_and_virial(engine_runs):
     """Every frame: per grain, sum of contact forces = LIGGGHTS' force; sum d f = -sum virial."""
     dumps = engine_runs["liggghts"] / "dumps"
-    steps = sorted(int(p.name.split(".")[1]) for p in dumps.glob("atoms.*.dump.gz"))
-    assert len(steps) == 40
-    for step in steps[::8]:
-        _, atoms = read_dump(dumps / f"atoms.{step}.dump.gz")
-        _, contacts = read_dump(dumps / f"contacts.{step}.dump.gz")
+    pairs = list(zip(frame_paths(dumps, "atoms"), frame_paths(dumps, "contacts"), strict=True))
+    assert len(pairs) == 40
+    for atom_file, contact_file in pairs[::8]:
+        _, atoms = read_dump(atom_file)
+        _, contacts = read_dump(contact_file)
         ids = atoms["id"].to_numpy()
         index = np.full(ids.max() + 1, -1)
         index[ids] = np.arange(len(ids))
@@ -273,10 +278,6 @@ def test_liggghts_without_decks_for_the_case_is_a_one_line_error(tmp_path, monke
                        "geometry 'inclined_chute'") as err:
         run_case(case, tmp_path / "run", engine="liggghts", say=lambda line: None)
     assert "\n" not in str(err.value) and not (tmp_path / "run").exists()
-    stress = load_case(DATA / "tiny_plane_shear_stress.yaml")
-    with pytest.raises(CaseError, match="stress control is implemented for engine lammps only"):
-        run_case(stress, tmp_path / "run", engine="liggghts", say=lambda line: None)
-    assert not (tmp_path / "run").exists()
 
 
 # ---- every other geometry, 2D and 3D: tiny runs in both engines --------------------------------
@@ -343,9 +344,8 @@ def geometry_runs(tmp_path_factory):
 
 
 def dump_frames(run: Path, kind: str) -> list:
-    paths = sorted((run / "dumps").glob(f"{kind}.*.dump.gz"),
-                   key=lambda p: int(p.name.split(".")[1]))
-    return [read_dump(p) for p in paths]
+    """Every frame of ``kind`` (binary .bin of LAMMPS runs or text .dump.gz), in step order."""
+    return [read_dump(p) for p in frame_paths(run / "dumps", kind)]
 
 
 def momentum_balance(run: Path, m: dict, axis: str, wall_columns: list[str], area: float,
@@ -613,3 +613,236 @@ def test_liggghts_decks_render_for_every_geometry(tmp_path, name):
     seed = liggghts_seed(case["run"]["seed"])
     assert f"normal(0.0,1.0,{seed})" in prepare
     assert ("vz_random" in prepare) == (case["dimension"] == 3)
+
+
+# ---- restarts in LIGGGHTS: --continue after a kill, --extend-strain ------------------------------
+
+TINY = DATA / "tiny_plane_shear.yaml"  # H 12, L 20, strain 3, 20 frames: restarts at 10 and 20
+
+
+def frame_bytes(run: Path, kind: str, step: int) -> bytes:
+    """The decompressed bytes of a frame file (whatever its format: text .dump.gz or binary)."""
+    import gzip
+
+    (path,) = (run / "dumps").glob(f"{kind}.{step}.*")
+    return gzip.decompress(path.read_bytes()) if path.name.endswith(".gz") else path.read_bytes()
+
+
+def frame_list(run: Path) -> list[int]:
+    return sorted(int(p.name.split(".")[1]) for p in (run / "dumps").glob("atoms.*"))
+
+
+@pytest.fixture(scope="module")
+def liggghts_tiny_run(tmp_path_factory) -> Path:
+    """The tiny plane-shear case run once, uninterrupted, in LIGGGHTS (~6 s)."""
+    liggghts_or_skip()
+    out = tmp_path_factory.mktemp("liggghts_restarts") / "uninterrupted"
+    run_case(load_case(TINY), out, engine="liggghts", say=lambda line: None)
+    return out
+
+
+@pytest.mark.dem
+def test_liggghts_continue_after_a_kill_reproduces_the_uninterrupted_run(liggghts_tiny_run,
+                                                                         tmp_path):
+    """The measured phase run again and killed (SIGKILL to the runner and LIGGGHTS) right after
+    its restart at frame 10: manifest 'running', raw frames unconverted, a frame half written.
+    --continue goes on from shear.restart.<10 dump_every>: frames 11..20, thermo.csv and the
+    measured averages equal the uninterrupted run's bit for bit (serial, same executable: the
+    LIGGGHTS restart holds positions, velocities, spins, image flags and the contact history of
+    fix contacthistory, and the servo/drive fixes have no state beyond the wall's velocity)."""
+    import json
+    import os
+    import shutil
+    import signal
+    import sys
+    import time
+
+    import pandas as pd
+
+    from dem_inputs.runner import restart_files
+
+    ref = liggghts_tiny_run
+    m = json.loads((ref / "manifest.json").read_text())
+    every = m["dump_every"]
+    assert m["status"] == "complete" and all(c["pass"] for c in m["checks"].values())
+    assert [s for s, _ in restart_files(ref)] == [20 * every, 10 * every]
+    out = tmp_path / "killed"
+    shutil.copytree(ref, out)  # its preparation is reused; the measured phase is run again
+    for _, path in restart_files(out):
+        path.unlink()
+    proc = subprocess.Popen([sys.executable, "-m", "dem_inputs", "run", str(TINY), "--out",
+                             str(out), "--engine", "liggghts"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    restart, deadline = out / f"shear.restart.{10 * every}", time.time() + 300
+    try:
+        while not restart.is_file():
+            assert proc.poll() is None, "the run ended before its first restart"
+            assert time.time() < deadline
+            time.sleep(0.005)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the runner and its LIGGGHTS (own session)
+        proc.wait()
+    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert [s for s, _ in restart_files(out)] == [10 * every]
+    assert list((out / "dumps" / "raw").glob("atoms.*.liggghts"))  # frames left unconverted
+    lines: list[str] = []
+    manifest = run_case(load_case(TINY), out, engine="liggghts", say=lines.append, resume=True)
+    assert manifest["status"] == "complete" and all(c["pass"] for c in manifest["checks"].values())
+    assert manifest["continued_from"] == {"restart": f"shear.restart.{10 * every}",
+                                          "step": 10 * every, "first_frame": 11}
+    assert any("frames 11..20 of 20" in line for line in lines)
+    assert frame_list(out) == frame_list(ref) == [every * k for k in range(1, 21)]
+    assert not (out / "dumps" / "raw").exists()
+    for step in (10 * every, 11 * every, 20 * every):
+        for kind in ("atoms", "contacts"):
+            assert frame_bytes(out, kind, step) == frame_bytes(ref, kind, step)
+    # thermo.csv stitched at the junction: every row, wall position and stresses identical
+    a, b = pd.read_csv(ref / "thermo.csv"), pd.read_csv(out / "thermo.csv")
+    junction = b.index[b["step"] == 10 * every][0]
+    print("junction rows (continued run):\n" + b.loc[junction - 1:junction + 2, [
+        "step", "top_y", "top_fy_per_length", "top_fx_per_length"]].to_string())
+    assert (out / "thermo.csv").read_text() == (ref / "thermo.csv").read_text()
+    assert (np.diff(b["step"]) == m["thermo_every"]).all() and len(a) == len(b)
+    assert manifest["measured"] == m["measured"]
+    assert manifest["steady_state"]["criteria"] == m["steady_state"]["criteria"]
+    assert [s for s, _ in restart_files(out)] == [20 * every, 10 * every]
+
+
+@pytest.mark.dem
+def test_liggghts_extension_equals_the_longer_uninterrupted_run(liggghts_tiny_run, tmp_path):
+    """--extend-strain 0.6 (4 frames of strain 0.15) from the run's last restart: 24 frames to
+    strain 3.6, the manifest redone; thermo.csv and the new frames equal, bit for bit, those of the
+    same case run uninterrupted to strain 3.6 (24 frames) from the same preparation."""
+    import json
+    import shutil
+
+    import pandas as pd
+
+    from dem_inputs.runner import restart_files
+
+    ref = liggghts_tiny_run
+    m = json.loads((ref / "manifest.json").read_text())
+    every, per_frame = m["dump_every"], m["measured_phase"]["strain"] / 20
+    out = tmp_path / "extended"
+    shutil.copytree(ref, out)
+    manifest = run_case(load_case(TINY), out, engine="liggghts", say=lambda line: None,
+                        extend_strain=0.6)
+    assert manifest["status"] == "complete" and all(c["pass"] for c in manifest["checks"].values())
+    assert manifest["measured_phase"]["dumps"] == 24 == manifest["checks"]["dump_frames"]["value"]
+    assert manifest["measured_phase"]["end_step"] == 24 * every == manifest["steps"]["shear"]
+    assert manifest["measured_phase"]["strain"] == pytest.approx(24 * per_frame)
+    assert manifest["continued_from"]["step"] == 20 * every
+    assert manifest["extensions"] == [{"strain": 0.6, "dumps": 24}]
+    assert manifest["steady_state"]["end_step"] == 24 * every
+    assert frame_list(out) == [every * k for k in range(1, 25)]
+    assert [s for s, _ in restart_files(out)] == [24 * every, 20 * every]
+    thermo = pd.read_csv(out / "thermo.csv")
+    assert (np.diff(thermo["step"]) == m["thermo_every"]).all()
+    assert thermo["strain"].iloc[-1] == pytest.approx(24 * per_frame)
+    # the uninterrupted 24-frame run (same dump_every, same preparation files)
+    case = load_case(TINY)
+    case["run"] = {**case["run"], "strain": 24 * per_frame, "dumps": 24}
+    longer = tmp_path / "uninterrupted_24"
+    longer.mkdir()
+    for name in ("prepare.restart", "prepare.json", "thermo.prepare.csv"):
+        shutil.copy(ref / name, longer / name)
+    reference = run_case(case, longer, engine="liggghts", say=lambda line: None)
+    assert reference["prepare_reused"] and reference["dump_every"] == every
+    assert (out / "thermo.csv").read_text() == (longer / "thermo.csv").read_text()
+    for step in (21 * every, 24 * every):
+        assert frame_bytes(out, "atoms", step) == frame_bytes(longer, "atoms", step)
+        assert frame_bytes(out, "contacts", step) == frame_bytes(longer, "contacts", step)
+
+
+# ---- stress control (loading.shear_stress) in LIGGGHTS and LAMMPS --------------------------------
+
+@pytest.fixture(scope="module")
+def stress_runs(tmp_path_factory) -> dict:
+    """tests/data/tiny_plane_shear_stress.yaml (tau 0.35 P, time 30, 10 frames), both engines."""
+    liggghts_or_skip()
+    lammps_or_skip()
+    root = tmp_path_factory.mktemp("stress_control")
+    case = load_case(DATA / "tiny_plane_shear_stress.yaml")
+    for engine in ("lammps", "liggghts"):
+        run_case(case, root / engine, engine=engine, say=lambda line: None)
+    return {engine: root / engine for engine in ("lammps", "liggghts")}
+
+
+def wall_momentum_balance(run: Path) -> tuple[float, float]:
+    """(<tau_wall>, tau - (M_wall / A) (V_end - V0) / t): equal by the wall's momentum."""
+    import json
+
+    import pandas as pd
+
+    m = json.loads((run / "manifest.json").read_text())
+    thermo = pd.read_csv(run / "thermo.csv")
+    _, atoms = read_dump(next((run / "dumps").glob(f"atoms.{frame_list(run)[-1]}.*")))
+    top = atoms[atoms["type"] == 3]
+    v_end, t = float(top["vx"].mean()), float(thermo["time"].iloc[-1])
+    expected = m["shear_stress"] - top["mass"].sum() / m["L"] * (
+        v_end - m["wall_velocity_initial"]) / t
+    return float(-thermo["top_fx_per_length"].mean()), float(expected)
+
+
+@pytest.mark.dem
+def test_stress_control_holds_the_shear_stress_in_both_engines(stress_runs):
+    """Both engines: the checks pass (shear_stress_control: |<tau_wall>/tau - 1| < 3 %), the wall
+    stays rigid, and tau - <tau_wall> = (M_wall/A)(V_end - V0)/t (measured to ~1e-5 tau): the
+    drive is exactly tau A on the wall. The mean wall velocities of the two engines agree within
+    3 combined blocking errors plus 10 % (the tangential-law difference, docs/dem.md: at strain
+    3 LIGGGHTS' wall friction is ~10 % higher; a 4x longer run differs by 13 %, outside its
+    errors: printed in docs/dem.md, not asserted)."""
+    import json
+
+    import pandas as pd
+
+    from dem_inputs.steady_state import block_standard_error
+
+    velocity = {}
+    for engine, run in stress_runs.items():
+        m = json.loads((run / "manifest.json").read_text())
+        assert m["status"] == "complete" and m["engine"] == engine and m["control"] == "stress"
+        assert all(c["pass"] for c in m["checks"].values() if not c.get("informational"))
+        assert m["checks"]["shear_stress_control"]["value"] < 0.03
+        assert m["checks"]["wall_rigidity_y"]["value"] < 1e-6
+        tau_wall, expected = wall_momentum_balance(run)
+        assert tau_wall == pytest.approx(m["shear_stress"], rel=0.03)
+        assert tau_wall == pytest.approx(expected, abs=1e-3 * m["shear_stress"])
+        thermo = pd.read_csv(run / "thermo.csv")
+        v = thermo["top_vx"].to_numpy()
+        velocity[engine] = (v.mean(), block_standard_error(v))
+        assert m["wall_velocity"] == pytest.approx(v.mean())
+        assert m["measured_phase"]["strain"] == pytest.approx(thermo["strain"].iloc[-1])
+        print(f"{engine}: <tau_wall> {tau_wall:.5f} (momentum balance {expected:.5f}), "
+              f"<V> {v.mean():.4f} +- {velocity[engine][1]:.4f}, mu_wall "
+              f"{m['measured']['mu_wall']:.4f}")
+    (va, ea), (vb, eb) = velocity["lammps"], velocity["liggghts"]
+    assert abs(vb - va) < 3 * math.hypot(ea, eb) + 0.1 * va
+
+
+@pytest.mark.dem
+@pytest.mark.parametrize("engine", ["liggghts", "lammps"])
+def test_stress_control_extension_keeps_the_strain_going(stress_runs, tmp_path, engine):
+    """--extend-strain on a stress-controlled run: the continuation takes the wall's starting x
+    from the strain at its restart (-var strain_start), so the strain (wall displacement / H)
+    goes on across the junction: each row's increment = <top_vx> dt / H_nominal."""
+    import json
+    import shutil
+
+    import pandas as pd
+
+    out = tmp_path / "extended"
+    shutil.copytree(stress_runs[engine], out)
+    m = json.loads((out / "manifest.json").read_text())
+    manifest = run_case(load_case(DATA / "tiny_plane_shear_stress.yaml"), out, engine=engine,
+                        say=lambda line: None, extend_strain=0.4)  # 2 frames of ~0.21
+    assert manifest["status"] == "complete" and manifest["measured_phase"]["dumps"] == 12
+    thermo = pd.read_csv(out / "thermo.csv")
+    step = manifest["continued_from"]["step"]
+    assert step == m["measured_phase"]["end_step"]
+    increment = thermo["strain"].diff()
+    expected = thermo["top_vx"] * thermo["time"].diff() / m["H_nominal"]
+    assert np.allclose(increment[1:], expected[1:], rtol=1e-3, atol=1e-6)
+    assert manifest["measured_phase"]["strain"] == pytest.approx(thermo["strain"].iloc[-1])
+    assert manifest["measured_phase"]["time"] == pytest.approx(thermo["time"].iloc[-1])
+    assert thermo["time"].iloc[-1] == pytest.approx(1.2 * m["measured_phase"]["time"], rel=1e-6)

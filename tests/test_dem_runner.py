@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from continuum.case import load_case
-from dem_inputs import render, run_case
+from dem_inputs import dumps, render, run_case
 from dem_inputs.deck import continuation_deck, finalize_decks, legacy_syntax, processor_grid
 from dem_inputs.dumps import read_dump
 from dem_inputs.runner import continuation_point, restart_files
@@ -34,12 +34,17 @@ def case():
 
 
 def frame_steps(run_dir: Path) -> list[int]:
-    return sorted(int(p.name.split(".")[1]) for p in (run_dir / "dumps").glob("atoms.*.dump.gz"))
+    return dumps.frame_steps(run_dir / "dumps", "atoms")
 
 
-def frame_text(run_dir: Path, kind: str, step: int) -> str:
-    with gzip.open(run_dir / "dumps" / f"{kind}.{step}.dump.gz", "rt") as fh:
-        return fh.read()
+def frame_file(run_dir: Path, kind: str, step: int) -> Path:
+    return dumps.frame_path(run_dir / "dumps", kind, step)
+
+
+def frame_text(run_dir: Path, kind: str, step: int) -> bytes:
+    """The frame's content: binary bytes, or the decompressed text."""
+    path = frame_file(run_dir, kind, step)
+    return gzip.decompress(path.read_bytes()) if path.name.endswith(".gz") else path.read_bytes()
 
 
 # ---- rendered lines (no LAMMPS needed) -----------------------------------------------------
@@ -66,7 +71,7 @@ def test_legacy_syntax_of_the_rendered_decks(case, tmp_path):
     assert "set             group all density/disc 1\n" in prepare and "radius^2" not in prepare
     assert "compute         contact all pair/local fx fy fz p1 p2 p3\n" in shear
     assert "colname" not in shear and "cutoff radius" not in shear
-    assert "dumps/raw/atoms.*.lammps.gz" in shear and "c_contact[7]" not in shear
+    assert "dumps/raw/atoms.*.bin" in shear and "c_contact[7]" not in shear
     # idempotent: a second pass finds nothing left to change
     finalize_decks(tmp_path, params, "legacy")
     assert (tmp_path / "in.shear.lammps").read_text() == shear
@@ -106,20 +111,20 @@ def test_continued_run_reproduces_the_uninterrupted_one(tiny_plane_shear_run, tm
     (out / f"shear.restart.{20 * every}").unlink()
     for step in range(17 * every, 21 * every, every):
         for kind in ("atoms", "contacts"):
-            (out / "dumps" / f"{kind}.{step}.dump.gz").unlink()
+            frame_file(out, kind, step).unlink()
     thermo = pd.read_csv(ref / "thermo.csv")
     thermo[thermo["step"] <= 16 * every + 3 * m["thermo_every"]].to_csv(
         out / "thermo.raw.csv", index=False)
     (out / "thermo.csv").unlink()
     assert continuation_point(out, every, 20) == (10 * every, out / f"shear.restart.{10 * every}")
-    kept = (out / "dumps" / f"atoms.{5 * every}.dump.gz").stat().st_mtime_ns
+    kept = frame_file(out, "atoms", 5 * every).stat().st_mtime_ns
     lines = []
     manifest = run_case(case, out, say=lines.append, resume=True)
     assert manifest["status"] == "complete" and all(c["pass"] for c in manifest["checks"].values())
     assert manifest["continued_from"] == {"restart": f"shear.restart.{10 * every}",
                                           "step": 10 * every, "first_frame": 11}
     assert any("frames 11..20 of 20" in line for line in lines)
-    assert (out / "dumps" / f"atoms.{5 * every}.dump.gz").stat().st_mtime_ns == kept
+    assert frame_file(out, "atoms", 5 * every).stat().st_mtime_ns == kept
     assert frame_steps(out) == frame_steps(ref)
     for step in range(11 * every, 21 * every, every):
         assert frame_text(out, "atoms", step) == frame_text(ref, "atoms", step)
@@ -157,7 +162,7 @@ def test_extension_appends_frames_and_redoes_the_steady_state(tiny_plane_shear_r
     assert thermo["step"].iloc[-1] == 24 * every
     assert thermo["strain"].iloc[-1] == pytest.approx(24 * per_frame)
     assert [s for s, _ in restart_files(out)] == [24 * every, 20 * every]  # two kept
-    _, last = read_dump(out / "dumps" / f"atoms.{24 * every}.dump.gz")
+    _, last = read_dump(frame_file(out, "atoms", 24 * every))
     assert len(last) == m["n_grains"]
 
 
@@ -210,10 +215,11 @@ def test_tiny_case_on_debian_lammps(tiny_plane_shear_run, tmp_path, case):
     assert checks["contact_force_balance"]["value"] < 1e-9
     assert checks["pressure_servo"]["value"] < 0.03 and checks["dump_frames"]["value"] == 20
     # the converted contact frames have the contract's columns and only touching pairs
-    header, contacts = read_dump(tmp_path / "debian" / "dumps" / "contacts.140000.dump.gz")
+    header, contacts = read_dump(tmp_path / "debian" / "dumps" / "contacts.140000.bin")
     assert list(contacts.columns) == ["id1", "id2", "dx", "dy", "dz", "fx", "fy", "fz", "fnx",
                                       "fny", "fnz"]
-    _, atoms = read_dump(tmp_path / "debian" / "dumps" / "atoms.140000.dump.gz")
+    _, atoms = read_dump(tmp_path / "debian" / "dumps" / "atoms.140000.bin")
+    assert not (tmp_path / "debian" / "dumps" / "raw").exists()
     assert {"vxx", "vyz"} <= set(atoms.columns)
     r = atoms.set_index("id")["radius"]
     dist = np.hypot(contacts["dx"], contacts["dy"])

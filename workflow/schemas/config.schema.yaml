@@ -59,6 +59,7 @@ $defs:
           restitution: {type: number, exclusiveMinimum: 0, maximum: 1}
           stiffness: {$ref: "#/$defs/positive"}
           tangential_stiffness_ratio: {$ref: "#/$defs/positive"}
+          tangential_damping_ratio: {type: number, minimum: 0}
       domain:
         type: object
         additionalProperties: false
@@ -106,6 +107,7 @@ $defs:
           np: {$ref: "#/$defs/posint"}
           prepare_time: {$ref: "#/$defs/positive"}
           transient_strain: {type: number, minimum: 0}
+          dump_format: {enum: [binary, text], description: "DEM frame files (docs/contracts.md)"}
       dem: {$ref: "#/$defs/dem_settings"}
       coarse_graining: {$ref: "#/$defs/coarse_graining"}
 
