@@ -1,13 +1,14 @@
 """Speed of the 2D plane-shear DEM deck: engines, sizes, ranks, cost of the deck's diagnostics.
 
-    python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--frame-strain 0.1] [--frames 2]
-                                   [--quick]
+    python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--frame-strain 0.1] [--frames N]
+                                   [--repeat 3] [--quick]
 
 For every engine found (the lammps[mpi] wheel's lmp, Debian's /usr/bin/lmp, LIGGGHTS) and
 about 1e3, 4e3 and 1.6e4 grains (H = 25, L = 40, 160, 640: the wider boxes split along x), it
 prepares a packing (short compaction, run.prepare_time 3), then times, with 1 and 2 MPI ranks:
 * ``deck``: the measured-phase deck as the runner writes it (thermo records, wall averages,
-  ``--frames`` dump frames with contacts, restart at the end), a frame every ``--frame-strain``
+  dump frames with contacts (20 / 6 / 2 for the three sizes, or ``--frames``; restart at the
+  end), a frame every ``--frame-strain``
   of strain at V = 2, H = 25 (default 0.1: the default campaign's strain per frame, 10 / 100
   dumps; ~4900 steps per frame, near its fastest case's ~3900);
 * ``bare``: the same system, pair style, integration and wall fixes, no computes, dumps, records
@@ -39,6 +40,9 @@ from dem_inputs.runner import convert_raw_frames
 
 ROOT = Path(__file__).parent.parent
 SIZES = {"1e3": 40.0, "4e3": 160.0, "1.6e4": 640.0}  # L at H = 25
+# frames per size at the default frame interval: a bare run of >= ~3 s on this machine, so that
+# the process start-up and timer noise stay small against the deck's extra cost
+FRAMES = {"1e3": 20, "4e3": 6, "1.6e4": 2}
 
 
 def engines() -> list[tuple[str, object]]:
@@ -59,11 +63,15 @@ def engines() -> list[tuple[str, object]]:
 
 
 def bare_deck(shear: str, steps: int) -> str:
-    """The shear deck without diagnostics: cut at the frames, no computes / records / averages."""
-    keep = []
+    """The shear deck without diagnostics: cut at the frames, no records / averages, and only the
+    computes the remaining lines use (the servos' wall velocity)."""
+    keep, computes = [], {}
     for line in shear.split("# ---- dumps")[0].splitlines():
         words = line.split()
-        if not words or words[0] == "compute" or (words[0] == "fix" and words[1] in (
+        if words and words[0] == "compute":
+            computes[words[1]] = line
+            continue
+        if not words or (words[0] == "fix" and words[1] in (
                 "record", "wall_force_avg", "base_force_avg")):
             continue
         if words[0] == "thermo_style":
@@ -71,6 +79,9 @@ def bare_deck(shear: str, steps: int) -> str:
         if words[0] == "thermo":
             line = "thermo          1000"
         keep.append(line)
+    used = set(re.findall(r"\bc_(\w+)", "\n".join(keep)))
+    first_use = next(i for i, line in enumerate(keep) if line.split()[:1] == ["variable"])
+    keep[first_use:first_use] = [line for name, line in computes.items() if name in used]
     return "\n".join(keep) + f"\nrun             {steps}\n"
 
 
@@ -106,13 +117,17 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "dem")
     parser.add_argument("--frame-strain", type=float, default=0.1,
                         help="strain between frames (default: config/config.yaml's 10 / 100)")
-    parser.add_argument("--frames", type=int, default=2)
+    parser.add_argument("--frames", type=int, default=None,
+                        help="frames per run (default: 20 / 6 / 2 for the three sizes)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="timings per run; the fastest deck and bare runs are compared")
     parser.add_argument("--quick", action="store_true", help="1e3 grains only, no CI cases")
     args = parser.parse_args()
     tiny = load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml")
     print(f"# bench_dem {datetime.date.today()} on {platform.node()} ({os.cpu_count()} cores, "
           f"{platform.processor() or platform.machine()}); load {os.getloadavg()[0]:.1f}")
-    print(f"# a frame every {args.frame_strain:g} strain (V 2, H 25), {args.frames} frames")
+    print(f"# a frame every {args.frame_strain:g} strain (V 2, H 25); frames per run "
+          f"{args.frames or FRAMES}; best of {args.repeat}")
     print(f"{'engine':9s} {'grains':>6s} {'np':>2s} {'steps/s':>8s} {'M atom-st/s':>11s} "
           f"{'deck extra':>10s} {'post s':>6s}")
     for label, eng in engines():
@@ -123,7 +138,8 @@ def main() -> None:
             case["name"] = f"bench_{size}"
             case["domain"] = {"H": 25.0, "L": L}
             case["loading"]["wall_velocity"] = 2.0
-            case["run"] = {"strain": args.frame_strain * args.frames, "dumps": args.frames,
+            frames = args.frames or FRAMES[size]
+            case["run"] = {"strain": args.frame_strain * frames, "dumps": frames,
                            "seed": 7, "prepare_time": 3.0}
             out = args.out / label / size
             params = prepare(case, out, label, eng)
@@ -131,18 +147,21 @@ def main() -> None:
             (out / "in.bare.lammps").write_text(
                 bare_deck((out / "in.shear.lammps").read_text(), steps))
             for np_ranks in (1, 2):
-                variables = {"first_frame": 1, "last_frame": args.frames}
-                deck = timed(eng, out, "in.shear.lammps", np_ranks, variables)
-                start = time.perf_counter()
-                if eng.name == "liggghts":
-                    from dem_inputs.liggghts import convert_raw_dumps
+                variables = {"first_frame": 1, "last_frame": frames}
+                deck = bare = loop = post = float("inf")
+                for _ in range(args.repeat):  # interleaved: deck, bare, deck, bare, ...
+                    deck = min(deck, timed(eng, out, "in.shear.lammps", np_ranks, variables))
+                    start = time.perf_counter()
+                    if eng.name == "liggghts":
+                        from dem_inputs.liggghts import convert_raw_dumps
 
-                    convert_raw_dumps(out / "dumps")
-                else:
-                    convert_raw_frames(out / "dumps", eng.syntax)
-                post = time.perf_counter() - start
-                bare = timed(eng, out, "in.bare.lammps", np_ranks)
-                loop = loop_seconds(out / "log.bare.lammps")
+                        convert_raw_dumps(out / "dumps")
+                    else:
+                        convert_raw_frames(out / "dumps", eng.syntax)
+                    post = min(post, time.perf_counter() - start)
+                    wall = timed(eng, out, "in.bare.lammps", np_ranks)
+                    if wall < bare:
+                        bare, loop = wall, loop_seconds(out / "log.bare.lammps")
                 print(f"{label:9s} {n:6d} {np_ranks:2d} {steps / loop:8.0f} "
                       f"{n * steps / loop / 1e6:11.2f} {(deck - bare) / loop:+10.1%} "
                       f"{post:6.2f}", flush=True)
