@@ -23,11 +23,13 @@ defaults:
   run: {strain: 10.0, dumps: 100, seed: 12345}
 
 cases:
-  # the slowest run relaxes slowest (its velocity profile still drifts at strain 10): strain 20
+  # strain 20 for the slowest run (its velocity profile still drifted at strain 10) and for the
+  # fastest (its near-wall velocity wandered over the last windows of strain 10 in one realisation);
+  # both run beside the others: the campaign's wall clock is still the V = 0.3 run
   - {name: plane_V0.3, loading: {wall_velocity: 0.3}, run: {strain: 20.0}}    # I ~ 0.01
   - {name: plane_V0.75, loading: {wall_velocity: 0.75}}  # I ~ 0.025
   - {name: plane_V1.5, loading: {wall_velocity: 1.5}}    # I ~ 0.05
-  - {name: plane_V3.0, loading: {wall_velocity: 3.0}}    # I ~ 0.1
+  - {name: plane_V3.0, loading: {wall_velocity: 3.0}, run: {strain: 20.0}}    # I ~ 0.1
 
 # python -m coarsegrain profile ... --kernel --width --bins --skip-strain
 # (a case's run.transient_strain overrides skip_strain; a case's coarse_graining: section overrides
