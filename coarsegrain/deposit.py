@@ -71,17 +71,24 @@ def _np_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qm, fd, thresh, scale):
 # ------------------------------------------------------------------------------------- numba
 if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
     @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_point(out, col, origin, inv_h, y, w, i, factor, clip):
-        """Add factor * w[i, :] at position y (linear split) into out[:, col:]."""
-        size = out.shape[0]
+    def _nb_node(size, origin, inv_h, y, clip):
+        """(k, frac): y lies at fraction frac between sub-grid nodes k and k + 1; y outside the
+        grid goes to its end node (clip) or gives k = -1."""
         top = size - 1.0
         t = (y - origin) * inv_h
         if clip:
             t = min(max(t, 0.0), top)
         elif not (t >= 0.0 and t <= top):
-            return
+            return -1, 0.0
         k = min(int(t), size - 2)
-        frac = t - k
+        return k, t - k
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _nb_point(out, col, origin, inv_h, y, w, i, factor, clip):
+        """Add factor * w[i, :] at position y (linear split) into out[:, col:]."""
+        k, frac = _nb_node(out.shape[0], origin, inv_h, y, clip)
+        if k < 0:
+            return
         a = (1.0 - frac) * factor
         b = frac * factor
         lo = out[k]
@@ -114,15 +121,9 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
     def _nb_point_t(out, col, origin, inv_h, y, fd, factor, clip):
         """_nb_point for a tuple ``fd`` (its length is known at compile time: the channel loop
         is unrolled and kept in registers)."""
-        size = out.shape[0]
-        top = size - 1.0
-        t = (y - origin) * inv_h
-        if clip:
-            t = min(max(t, 0.0), top)
-        elif not (t >= 0.0 and t <= top):
+        k, frac = _nb_node(out.shape[0], origin, inv_h, y, clip)
+        if k < 0:
             return
-        k = min(int(t), size - 2)
-        frac = t - k
         a = (1.0 - frac) * factor
         b = frac * factor
         for c in range(len(fd)):

@@ -163,9 +163,9 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
     if not acc.have_contacts and not acc.have_virial:
         warnings.warn("neither contact dumps nor per-atom virial columns: stress fields, p, tau, "
                       "mu, I and g are left out", stacklevel=2)
-    height = float(np.mean(acc.gaps)) if acc.gaps else None
-    if acc.lo_edges:
-        lo, hi = float(np.mean(acc.lo_edges)), float(np.mean(acc.hi_edges))
+    height = acc.gap_mean
+    if acc.edge_frames:
+        lo, hi = acc.lo_edge_mean, acc.hi_edge_mean
     elif geo.origin == "axis":
         raise DumpError(f"{atom_files[0]}: {geo.name}: no inner (type {geo.low_wall_type}) and "
                         f"outer (type {geo.high_wall_type}) wall grains to bound the profile")
@@ -190,21 +190,20 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
                             "kinetic_stress": "fluctuations about the time-averaged coarse-grained "
                             "velocity (per block)", **blocks},
         "window": {"start": None, "end": None, "frames": acc.sums.frames,
-                   "start_step": acc.steps[0], "end_step": acc.steps[-1]},
+                   "start_step": acc.first_step, "end_step": acc.last_step},
         "units": "reduced: d = 1 (mean grain diameter), rho_s = 1; stress in units of the imposed "
                  "pressure; time d sqrt(rho_s/P); 2D stress is force per length; "
                  "stress compressive-positive",
-        "geometry_measured": {"H": height, "wall_velocity":
-                              float(np.mean(acc.wall_v)) if acc.wall_v else None},
+        "geometry_measured": {"H": height, "wall_velocity": acc.wall_v_mean},
         "inputs": {"atoms": [str(p) for p in atom_files[:1]] + (["..."] if len(atom_files) > 1
                                                                  else []),
                    "atom_files": len(atom_files), "contact_files": len(contact_files)},
     }
     dt_ = dt if dt is not None else (manifest or {}).get("dt")
     if dt_ is not None:
-        origin = window.skipped_from if window.skipped_from is not None else acc.steps[0]
-        meta["window"]["start"] = (acc.steps[0] - origin) * dt_
-        meta["window"]["end"] = (acc.steps[-1] - origin) * dt_
+        origin = window.skipped_from if window.skipped_from is not None else acc.first_step
+        meta["window"]["start"] = (acc.first_step - origin) * dt_
+        meta["window"]["end"] = (acc.last_step - origin) * dt_
         meta["window"]["time_origin"] = "start of the measured phase"
     flag_steady_state(meta["window"], window, manifest)
     return table, meta

@@ -207,29 +207,6 @@ class ProfileAccumulator:
     def wall_v_mean(self) -> float | None:
         return self._wall_v_sum / self.wall_frames if self.wall_frames else None
 
-    # the former per-frame lists, as one-entry summaries (np.mean of them is the window mean;
-    # empty without data), kept for callers written for the lists
-    @property
-    def lo_edges(self) -> list[float]:
-        return [self.lo_edge_mean] if self.edge_frames else []
-
-    @property
-    def hi_edges(self) -> list[float]:
-        return [self.hi_edge_mean] if self.edge_frames else []
-
-    @property
-    def gaps(self) -> list[float]:
-        return [self.gap_mean] if self.edge_frames else []
-
-    @property
-    def wall_v(self) -> list[float]:
-        return [self.wall_v_mean] if self.wall_frames else []
-
-    @property
-    def steps(self) -> list[int]:
-        """[first step, last step] of the window (empty before the first frame)."""
-        return [] if self.first_step is None else [self.first_step, self.last_step]
-
     # ---------------------------------------------------------------- per frame
     def add(self, atoms: Frame, contacts: Frame | None) -> None:
         atoms.require(ATOM_COLUMNS_REQUIRED)

@@ -115,7 +115,7 @@ def initial_wall_omega(case: dict) -> float:
         return 0.0
     r_in, r_out = float(domain["r_inner"]), float(domain["r_outer"])
     r = np.linspace(r_in, min(r_out, r_in * math.sqrt(mu_w / material.mu_s)), 2001)
-    inertial = deck.local_inertial_number(case, mu_w * (r_in / r) ** 2)
+    inertial = deck.local_inertial_number(material, mu_w * (r_in / r) ** 2)
     if inertial is None:
         return 0.0
     rate = inertial * math.sqrt(P / material.rho_s) / material.d / r

@@ -124,10 +124,9 @@ def local_law(case: dict):
         return None
 
 
-def local_inertial_number(case: dict, mu) -> np.ndarray | None:
-    """I(mu) of the case's local law (0 where mu <= mu_s); None without a law or where mu reaches
-    Jop's mu_2 (no shear rate there)."""
-    material = local_law(case)
+def local_inertial_number(material, mu) -> np.ndarray | None:
+    """I(mu) of the local law of ``material`` (from :func:`local_law`; 0 where mu <= mu_s); None
+    without a material or where mu reaches Jop's mu_2 (no shear rate there)."""
     mu = np.asarray(mu, dtype=float)
     if material is None or np.any(mu >= material.law.mu_max()):
         return None

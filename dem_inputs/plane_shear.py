@@ -90,10 +90,10 @@ def initial_wall_velocity(case: dict) -> float:
     """Stress control: V0 = I H sqrt(P/rho_s) / d, I from the case's local law mu(I) = tau/P
     (mu_s + b I, or mu_s + (mu_2 - mu_s)/(I_0/I + 1)); 0 without one or below mu_s."""
     loading = case["loading"]
-    inertial = deck.local_inertial_number(case, loading["shear_stress"] / loading["pressure"])
+    material = deck.local_law(case)
+    inertial = deck.local_inertial_number(material, loading["shear_stress"] / loading["pressure"])
     if inertial is None:
         return 0.0
-    material = deck.local_law(case)
     return float(inertial) * case["domain"]["H"] * math.sqrt(
         loading["pressure"] / material.rho_s) / material.d
 

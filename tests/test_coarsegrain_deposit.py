@@ -244,7 +244,7 @@ def test_accumulator_memory_is_flat_in_the_number_of_frames(with_contacts):
     assert acc.sums.frames == 500 and acc.sums.block_len == 32 and len(acc.sums.blocks) <= 16
     assert acc.gap_mean == pytest.approx(np.mean(gaps), rel=1e-12)
     assert acc.wall_v_mean == pytest.approx(np.mean(walls), rel=1e-12)
-    assert acc.steps == [0, 4990] and acc.gaps == [acc.gap_mean]
+    assert (acc.first_step, acc.last_step) == (0, 4990)
     mean, err, info = acc.fields(np.linspace(1, 9, 17))
     assert info["blocks"] >= 2 and np.isfinite(mean["rho"]).all()
 

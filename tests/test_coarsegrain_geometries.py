@@ -195,7 +195,7 @@ def test_inclined_chute_hydrostatic_column():
     assert geo.coordinate == "z"
     acc = ProfileAccumulator(geo, kern, 2, grid_lo=0.0, grid_hi=kz + 2.0)
     acc.add(atoms(pos, types=types, box=box), contacts(id1, id2, d, f))
-    assert acc.hi_edges == [kz - 1 + 0.5]  # free surface: top of the highest grain
+    assert acc.hi_edge_mean == kz - 1 + 0.5  # free surface: top of the highest grain
     bins = np.linspace(3.5, kz - 4.0, 40)
     mean, _, _ = acc.fields(bins)
     # exact: int_z^inf rho = (m / L) sum_{k >= 1} (1 - C(z - z_k)) for z >= z_0 + cutoff
@@ -221,7 +221,7 @@ def test_vertical_chute_centred_coordinate_and_profile_along_x():
     geo = profile_geometry("vertical_chute")
     acc = ProfileAccumulator(geo, make_kernel("lucy", 1.0), 2, grid_lo=-8, grid_hi=8)
     acc.add(atoms(pos, np.stack([np.zeros(len(pos)), vy], 1), types=types, box=box), None)
-    assert acc.lo_edges == [-w / 2] and acc.hi_edges == [w / 2]
+    assert acc.lo_edge_mean == -w / 2 and acc.hi_edge_mean == w / 2
     bins = np.array([-3.0, 0.0, 3.0])
     mean, _, _ = acc.fields(bins)
     # v = flow (y) component; the mass-weighted kernel mean of 1 - 4x^2/w^2 about the bin
