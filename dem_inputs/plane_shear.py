@@ -294,6 +294,40 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
     return result, measured
 
 
+def thermo_records(table: pd.DataFrame, params: dict) -> pd.DataFrame:
+    """thermo.csv's wall columns from the shear deck's raw records (``table``: rows in step order).
+
+    The deck averages only the grains' force on the top wall over every step (``top_f*_steps``,
+    steps a+1..b of the interval (a, b] that ends at a row); everything else comes from values at
+    the record steps (docs/dem.md, "Wall records"). Over an interval of n steps, t = n dt:
+
+    * ``top_f{x,y}_per_length``: the grains' impulse on the top wall / (t A). Velocity Verlet
+      applies the mean of a step's two end forces, so the impulse is n dt (top_f_steps +
+      (top_f_now(a) - top_f_now(b)) / (2 n)), exactly;
+    * ``bottom_f{x,y}_per_length``: the flowing grains' momentum p changes by the impulses of both
+      walls and of gravity (their mutual forces cancel), so the bottom wall's is, exactly,
+      -(p(b) - p(a)) / (t A) - top_f (- M_flow g / A along y under gravity);
+    * ``top_vx``: (x_top(b) - x_top(a)) / t, the wall's mean velocity over the interval.
+
+    A row without an earlier record keeps the values it has (the first row of a continued
+    thermo.csv); the runner drops the step-0 row after this."""
+    table = table.copy()
+    n = table["step"].diff()
+    span = n * params["contact_law"]["dt"]
+    area = params["wall_area"]
+    body = {"x": 0.0, "y": -params["gravity"] * params["flow_mass"] / area}
+    derived = {"top_vx": table["top_x"].diff() / span}
+    for c in ("x", "y"):
+        now = table[f"top_f{c}_now"]
+        top = table[f"top_f{c}_steps"] + (now.shift() - now) / (2 * n)
+        derived[f"top_f{c}_per_length"] = top
+        derived[f"bottom_f{c}_per_length"] = -table[f"flow_p{c}"].diff() / (span * area) - top \
+            + body[c]
+    for column, values in derived.items():
+        table[column] = values.where(values.notna(), table[column]) if column in table else values
+    return table
+
+
 def _tail(prepare: pd.DataFrame) -> pd.DataFrame:
     return prepare[prepare["time"] >= 0.8 * prepare["time"].iloc[-1]]
 
@@ -305,5 +339,5 @@ def progress_prepare(row: dict) -> str:
 
 def progress_shear(row: dict) -> str:
     return (f"shear step {row['step']}  strain {float(row['strain']):.3f}  "
-            f"sigma_yy {float(row['top_fy_per_length']):.3f}  "
-            f"tau {-float(row['top_fx_per_length']):.3f}")
+            f"sigma_yy {float(row['top_fy_steps']):.3f}  "
+            f"tau {-float(row['top_fx_steps']):.3f}")

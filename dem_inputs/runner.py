@@ -23,7 +23,10 @@ Geometry interface: each module of :data:`GEOMETRY_MODULES` provides
   the dumps; the runner adds the shared checks (no_nan, lost_atoms, dump_frames,
   contact_force_balance);
 * ``progress_prepare(row)``, ``progress_shear(row)``: one progress line from a row (dict of
-  strings) of thermo.prepare.raw.csv / thermo.raw.csv, which its decks write.
+  strings) of thermo.prepare.raw.csv / thermo.raw.csv, which its decks write;
+* optionally ``thermo_records(table, params) -> table``: thermo.csv's columns computed from the
+  raw records (all rows of the measured phase in step order, its step-0 row included); plane
+  shear derives its wall forces there (docs/dem.md, "Wall records").
 """
 
 from __future__ import annotations
@@ -137,18 +140,29 @@ def contact_force_balance(atoms: pd.DataFrame, contacts: pd.DataFrame,
     return float(np.abs(error).max())
 
 
-def clean_thermo(raw: Path, out: Path, step_key: str) -> pd.DataFrame:
+Records = Callable[[pd.DataFrame], pd.DataFrame]
+START_RECORD = "thermo.start.raw.csv"  # a deck's start-of-phase record, if its fix print has none
+
+
+def _same(table: pd.DataFrame) -> pd.DataFrame:
+    return table
+
+
+def clean_thermo(raw: Path, out: Path, step_key: str, records: Records = _same) -> pd.DataFrame:
     """Write the engine's thermo record without its repeats and its setup row.
 
     LAMMPS' fix print also prints during the setup of every run command (each dump frame is a
-    'run 0', see the deck), repeating a row; the setup row of step 0 holds no averages yet."""
-    table = pd.read_csv(raw)
-    table = table[~table[step_key].duplicated()]
+    'run 0', see the deck), repeating a row; the setup row of step 0 holds no averages yet (it
+    is the start state ``records``, the geometry's thermo_records, may use)."""
+    start = raw.with_name(START_RECORD)  # LIGGGHTS decks: the step-0 row, printed apart
+    table = pd.concat([pd.read_csv(p) for p in (raw, start) if p.is_file()], ignore_index=True)
+    table = records(table[~table[step_key].duplicated()].sort_values(step_key))
     table = table[table[step_key] > 0]
     tmp = out.with_name(out.name + ".partial")
     table.to_csv(tmp, index=False)
     os.replace(tmp, out)
     raw.unlink()
+    start.unlink(missing_ok=True)
     return table
 
 
@@ -233,19 +247,22 @@ def continuation_point(out: Path, dump_every: int, target_dumps: int) -> tuple[i
     return None
 
 
-def _merge_thermo(out: Path, max_step: int | None = None) -> pd.DataFrame:
+def _merge_thermo(out: Path, max_step: int | None = None,
+                  records: Records = _same) -> pd.DataFrame:
     """thermo.csv from its kept rows and the raw records of the runs after it (first row of each
-    step wins: the setup rows LAMMPS' fix print repeats come later), steps <= ``max_step``."""
-    parts = [out / n for n in ("thermo.csv", "thermo.raw.csv", "thermo.continue.raw.csv")]
+    step wins: the setup rows LAMMPS' fix print repeats come later), steps <= ``max_step``;
+    ``records``: the geometry's thermo_records (see clean_thermo)."""
+    parts = [out / n for n in ("thermo.csv", "thermo.raw.csv", "thermo.continue.raw.csv",
+                               START_RECORD)]
     tables = [pd.read_csv(p) for p in parts if p.is_file() and p.stat().st_size > 0]
     if not tables:
         raise ValueError(f"{out}: no thermo.csv or raw thermo record to continue from")
     table = pd.concat(tables, ignore_index=True)
-    table = table[table["step"] > 0]
     table = table[~table["step"].duplicated()]
     if max_step is not None:
         table = table[table["step"] <= max_step]
-    table = table.sort_values("step")
+    table = records(table.sort_values("step"))
+    table = table[table["step"] > 0]
     tmp = out / "thermo.csv.partial"
     table.to_csv(tmp, index=False)
     os.replace(tmp, out / "thermo.csv")
@@ -319,7 +336,7 @@ def convert_raw_frames(dumps: Path, syntax: str = "modern", dump_format: str = "
     return n
 
 
-def _truncate_run(out: Path, step: int) -> None:
+def _truncate_run(out: Path, step: int, records: Records = _same) -> None:
     """Remove the frames, raw files and restarts after ``step`` and the thermo rows after it."""
     dumps = out / "dumps"
     (dumps / "raw").mkdir(parents=True, exist_ok=True)
@@ -334,7 +351,7 @@ def _truncate_run(out: Path, step: int) -> None:
         if s > step:
             _remove_restart(path)
     _remove_restart(out / (RESTART_PREFIX + "partial"))
-    _merge_thermo(out, step)
+    _merge_thermo(out, step, records)
 
 
 def _prune_restarts(out: Path, keep: int = 2) -> None:
@@ -380,6 +397,11 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
         check_case(case, source)
     geometry = geometry_module(case, source)
     params = render(case, out, source)
+    if hasattr(geometry, "thermo_records"):
+        def records(table: pd.DataFrame) -> pd.DataFrame:
+            return geometry.thermo_records(table, params)
+    else:
+        records = _same
     started = time.time()
     manifest = {
         "case": case["name"], "engine": engine_name, "engine_version": None,
@@ -480,7 +502,8 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
             for stale in ("dumps", ):
                 shutil.rmtree(out / stale, ignore_errors=True)
             (out / "dumps" / "raw").mkdir(parents=True)
-            for stale_file in ["thermo.csv", "thermo.continue.raw.csv", "in.continue.lammps"]:
+            for stale_file in ["thermo.csv", "thermo.continue.raw.csv", START_RECORD,
+                               "in.continue.lammps"]:
                 (out / stale_file).unlink(missing_ok=True)
             for stale in out.glob(RESTART_PREFIX + "*"):  # restarts and their companions
                 stale.unlink()
@@ -491,10 +514,10 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
             run_engine(eng, "in.shear.lammps", "log.shear.lammps", out, np, case["name"],
                        out / "thermo.raw.csv", geometry.progress_shear, say,
                        variables=variables)
-            clean_thermo(out / "thermo.raw.csv", out / "thermo.csv", "step")
+            clean_thermo(out / "thermo.raw.csv", out / "thermo.csv", "step", records)
         else:
             step, restart = point
-            _truncate_run(out, step)
+            _truncate_run(out, step, records)
             convert_raw_frames(out / "dumps", eng.syntax, params["dump_format"])
             first = step // params["dump_every"] + 1
             manifest["continued_from"] = {"restart": restart.name, "step": step,
@@ -524,7 +547,7 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
                 run_engine(eng, "in.continue.lammps", "log.continue.lammps", out, np,
                            case["name"], out / "thermo.continue.raw.csv",
                            geometry.progress_shear, say, variables=variables)
-            _merge_thermo(out)
+            _merge_thermo(out, records=records)
         raw_dir = out / "dumps" / "raw"
         if eng.name == "liggghts":  # raw atom + contact frames -> contract dumps
             from .liggghts import convert_raw_dumps

@@ -16,9 +16,10 @@ from pathlib import Path
 from continuum.case import CaseError
 
 from . import plane_shear
-from .plane_shear import checks, progress_prepare, progress_shear
+from .plane_shear import checks, progress_prepare, progress_shear, thermo_records
 
-__all__ = ["check_case", "checks", "progress_prepare", "progress_shear", "render"]
+__all__ = ["check_case", "checks", "progress_prepare", "progress_shear", "render",
+           "thermo_records"]
 
 
 def check_case(case: dict, source: str) -> None:

@@ -337,9 +337,12 @@ def test_contact_forces_add_up_to_grain_forces_and_virial(tiny_plane_shear_run):
 def test_wall_forces_balance_the_momentum_of_the_flow(tiny_plane_shear_run):
     """Impulse of both walls on the grains between two frames = change of the grains' momentum.
 
-    thermo.csv holds wall forces averaged over every step of each record interval, and the
+    thermo.csv holds the walls' impulse over each record interval (per length and time), and the
     intervals tile the frames, so this checks the wall records against the dumps (and the servo:
-    the time-mean normal stress equals P on both walls)."""
+    the time-mean normal stress equals P on both walls). The bottom wall's impulse is derived
+    from the flow's momentum at the records (plane_shear.thermo_records), so it is also checked
+    against an independent measurement: the time mean of the bottom wall's instantaneous force
+    (compute reduce at each record step) agrees with it within 4 standard errors."""
     m = json.loads((tiny_plane_shear_run / "manifest.json").read_text())
     thermo = pd.read_csv(tiny_plane_shear_run / "thermo.csv")
     L, dt, every = m["L"], m["dt"], m["thermo_every"]
@@ -361,6 +364,13 @@ def test_wall_forces_balance_the_momentum_of_the_flow(tiny_plane_shear_run):
     assert -rows["bottom_fy_per_length"].mean() == pytest.approx(1.0, abs=0.05)
     tau_top = -rows["top_fx_per_length"].mean()
     assert 0.2 < tau_top < 0.5  # effective friction of a 2D dense flow at I ~ 0.08, friction 0.4
+    for wall, c in (("top", "x"), ("top", "y"), ("bottom", "x"), ("bottom", "y")):
+        sampled = thermo[f"{wall}_f{c}_now"]
+        error = sampled.std() / np.sqrt(len(sampled))
+        print(f"{wall} f{c}: sampled {sampled.mean():.4f} +- {error:.4f}, impulse "
+              f"{thermo[f'{wall}_f{c}_per_length'].mean():.4f}")
+        assert thermo[f"{wall}_f{c}_per_length"].mean() == pytest.approx(sampled.mean(),
+                                                                        abs=4 * error)
 
 
 @pytest.mark.dem
