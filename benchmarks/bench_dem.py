@@ -64,13 +64,10 @@ def engines() -> list[tuple[str, object]]:
 
 def bare_deck(shear: str, steps: int) -> str:
     """The shear deck without diagnostics: cut at the frames, no records / averages, and only the
-    computes the remaining lines use (the servos' wall velocity)."""
-    keep, computes = [], {}
+    computes the remaining lines use (e.g. the servos' wall velocity), in their places."""
+    keep = []
     for line in shear.split("# ---- dumps")[0].splitlines():
         words = line.split()
-        if words and words[0] == "compute":
-            computes[words[1]] = line
-            continue
         if not words or (words[0] == "fix" and words[1] in (
                 "record", "wall_force_avg", "base_force_avg")):
             continue
@@ -79,9 +76,19 @@ def bare_deck(shear: str, steps: int) -> str:
         if words[0] == "thermo":
             line = "thermo          1000"
         keep.append(line)
-    used = set(re.findall(r"\bc_(\w+)", "\n".join(keep)))
-    first_use = next(i for i, line in enumerate(keep) if line.split()[:1] == ["variable"])
-    keep[first_use:first_use] = [line for name, line in computes.items() if name in used]
+
+    def is_compute(line):
+        return line.split()[:1] == ["compute"]
+
+    used: set[str] = set()
+    while True:  # computes used by the other lines, and by the computes they use
+        text = "\n".join(line for line in keep
+                         if not is_compute(line) or line.split()[1] in used)
+        now = set(re.findall(r"\bc_(\w+)", text))
+        if now <= used:
+            break
+        used |= now
+    keep = [line for line in keep if not is_compute(line) or line.split()[1] in used]
     return "\n".join(keep) + f"\nrun             {steps}\n"
 
 

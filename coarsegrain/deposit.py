@@ -395,6 +395,14 @@ def _f64(a):
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+def _f64_view(a):
+    """float64 without a copy where it already is: a column of a dump's (rows x columns) table is
+    read in place by the compiled loops (one pass over the frame's rows, each row's values
+    together), instead of being copied out first."""
+    a = np.asarray(a)
+    return a if a.dtype == np.float64 else a.astype(np.float64)
+
+
 def scatter(out, col, origin, spacing, pos, weights, scale=1.0, clip=False, backend=None):
     """out[:, col:col + channels] += the linear deposits of ``weights`` (rows, channels) at
     ``pos`` (rows) times ``scale``; ``out`` is (nodes, any) float64, C-contiguous."""
@@ -442,7 +450,7 @@ def scatter_contacts_cartesian(out, col_point, col_cdf, origin, spacing, q1, d_c
     sums = np.zeros(dim * dim)
     kernel = _nb_contacts_cartesian2 if dim == 2 else _nb_contacts_cartesian3
     kernel(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64(q1),
-           tuple(_f64(c) for c in d_cols), tuple(_f64(c) for c in f_cols), int(axis),
+           tuple(_f64_view(c) for c in d_cols), tuple(_f64_view(c) for c in f_cols), int(axis),
            float(thresh), float(scale), sums)
     return sums
 
@@ -488,12 +496,13 @@ def scatter_grains_cartesian(out, col_grains, col_virial, origin, spacing, scale
     npair = len(v_cols) * (len(v_cols) + 1) // 2
     has_vir = virial_cols is not None
     q = _f64(q)
-    vir = tuple(_f64(c) for c in virial_cols) if has_vir else tuple(q for _ in range(npair))
+    typ = _f64_view(typ)
+    vir = tuple(_f64_view(c) for c in virial_cols) if has_vir else tuple(typ for _ in range(npair))
     sums = np.zeros(2 + npair)
     _nb_grains_cartesian(out, col_grains, col_virial, float(origin), 1.0 / spacing, float(scale),
-                         q, _f64(typ), float(flowing_type), _f64(mass), _f64(radius),
-                         tuple(_f64(c) for c in v_cols), q if spin is None else _f64(spin),
-                         spin is not None, vir, has_vir, int(flow_axis), sums)
+                         q, typ, float(flowing_type), _f64_view(mass), _f64_view(radius),
+                         tuple(_f64_view(c) for c in v_cols), typ if spin is None else
+                         _f64_view(spin), spin is not None, vir, has_vir, int(flow_axis), sums)
     return sums
 
 

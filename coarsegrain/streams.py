@@ -26,7 +26,8 @@ class FrameBlocks:
         self.max_blocks = max_blocks
         self.block_len = 1
         self.frames = 0
-        self._slab: np.ndarray | None = None  # (2 max_blocks + 1, ...): blocks, then current
+        self._slab: np.ndarray | None = None  # (2 max_blocks, ...): the complete blocks
+        self._work: np.ndarray | None = None  # the current block's running sum
         self._nblocks = 0
         self._current_n = 0
 
@@ -35,31 +36,38 @@ class FrameBlocks:
         return self._slab[: self._nblocks] if self._slab is not None else np.empty((0,))
 
     def target(self, shape) -> np.ndarray:
-        """The array the next frame adds its deposits to (the current block's running sum)."""
+        """The array the next frame adds its deposits to (the current block's running sum).
+
+        Always the same array, so it stays in the CPU caches: the deposits land at random nodes,
+        and a fresh slab row per frame (blocks of one frame) made every one of them a cache miss
+        (~0.2 ms per frame and deposit loop at 3408 x 21 nodes x channels). A complete block is
+        copied into the slab in one sequential pass (commit)."""
         if self._slab is None:
             # one allocation for all blocks: pages are touched as blocks fill (huge pages where
             # the system gives them), far cheaper than a fresh array per frame
-            self._slab = np.zeros((2 * self.max_blocks + 1,) + tuple(shape))
-        return self._slab[self._nblocks]
+            self._slab = np.zeros((2 * self.max_blocks,) + tuple(shape))
+            self._work = np.zeros(tuple(shape))
+        return self._work
 
     def commit(self) -> None:
         """One frame has been added to ``target()``."""
         self.frames += 1
         self._current_n += 1
         if self._current_n == self.block_len:
+            np.copyto(self._slab[self._nblocks], self._work)
+            self._work.fill(0.0)
             self._nblocks += 1
             self._current_n = 0
             if self._nblocks == 2 * self.max_blocks:
                 s = self._slab
                 for j in range(self.max_blocks):
                     np.add(s[2 * j], s[2 * j + 1], out=s[j])
-                s[self.max_blocks:].fill(0.0)
                 self._nblocks = self.max_blocks
                 self.block_len *= 2
 
     @property
     def total(self) -> np.ndarray:
-        return self._slab[: self._nblocks + 1].sum(axis=0)  # the current block's row: 0 or partial
+        return self._slab[: self._nblocks].sum(axis=0) + self._work  # + the current block
 
     def mean(self) -> np.ndarray:
         return self.total / self.frames

@@ -30,10 +30,11 @@ Phases: preparation = compaction under P without shear, from a loose lattice pac
 outer ring at R_initial > r_outer (``run.prepare_time``, default 10 sqrt(r_outer - r_inner));
 measured phase from a linear azimuthal velocity v_theta = Omega r_inner (R - r)/(R - r_inner) on the
 flowing grains, for strain ``run.strain`` = Omega r_inner t / (r_outer - r_inner), ``run.dumps``
-frames. Thermo (thermo.csv, averages over every step between records): torques BY the grains ON
-the inner and outer rings about the axis (sum of x f_y - y f_x + torque_z over the ring's grains,
-per unit length L_z), the radial forces on both rings, R, the rings' rigidity spreads, the flowing
-grains' angular momentum about the axis (orbital + spin, per unit length).
+frames. Thermo (thermo.csv, one row per record interval; :func:`thermo_records`): torques BY the
+grains ON the inner and outer rings about the axis (sum of x f_y - y f_x + torque_z over the ring's
+grains, per unit length L_z; interval means, exact), the radial forces on both rings and the outer
+pressure (values at the record step), R, the rings' rigidity spreads, the flowing grains' angular
+momentum about the axis (orbital + spin, per unit length), the inner ring's mean rotation rate.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ SERVO_TOLERANCE = 0.03  # |<outer-ring pressure> / P - 1|
 SHEAR_STRESS_TOLERANCE = 0.03  # stress control: |<inner-ring shear stress> / tau - 1|
 SETTLED_TOLERANCE = 0.01  # outer radius range over the last 20 % of the preparation / gap
 TORQUE_TOLERANCE = 0.05  # |<T_inner + T_outer>| / |<T_inner>| (informational: transients)
-MOMENTUM_TOLERANCE = 1e-3  # |dL_flow + wall angular impulse| / sum |T_inner| dt
+SAMPLED_TOLERANCE = 4.0  # |<T_outer> derived - <T_outer> sampled| / its standard error
 INERTIA = {2: 0.5, 3: 0.4}  # I = INERTIA m r^2 (disk, sphere)
 # decay length (d) of the initial azimuthal velocity from the inner ring: the flow localises
 # there (shear band of a few d), so a profile linear in r starts far from steady
@@ -204,6 +205,8 @@ def render(case: dict, out: Path, source: str = "case") -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     extra = drive_values(params, grains)
+    # the grain whose polar angle the records follow (the inner ring's rotation: thermo_records)
+    extra["inner_id"] = int(np.flatnonzero(grains.kind == BOTTOM_WALL)[0]) + 1
     if params["stress_control"]:  # wall_omega & co: replaced by the measured ones after the run
         params["manifest"].update(control="stress", shear_stress=params["shear_stress"],
                                   wall_omega_initial=params["wall_omega"],
@@ -233,8 +236,8 @@ def drive_values(params: dict, grains) -> dict:
     since the polydisperse ring's own centre of mass is off the axis by ~0.1 d and it would
     otherwise turn about that point; the file also starts it at Omega_0 (angular momentum
     I Omega_0). LAMMPS writes the body's state beside every restart (``<restart>.rigid``): a
-    continuation reads it. Strain: Omega r_inner t / gap (stress control: the running mean of the
-    ring's Omega, for progress; checks() recomputes it from the averaged records)."""
+    continuation reads it. Strain: Omega r_inner t / gap (stress control: the ring's Omega at the
+    record times t, for progress; checks() recomputes it from the ring's rotation angle)."""
     law, r_in, gap = params["contact_law"], params["r_inner"], params["gap"]
     if not params["stress_control"]:
         return {"inner_drive": "# rigid rotation of the inner ring about the axis: period 2 pi / "
@@ -269,23 +272,52 @@ def drive_values(params: dict, grains) -> dict:
         "variable        drive_fy atom v_drive_ft*x\n"
         "fix             inner_drive inner_ring addforce v_drive_fx v_drive_fy 0.0\n"
         "fix             inner_body inner_ring rigid single force * off off off torque * off off "
-        f"on infile {INNER_BODY_FILE}\n{planar}"
-        "fix             inner_omega_run all ave/time 1 1 1 c_inner_ave ave running")
+        f"on infile {INNER_BODY_FILE}\n{planar}")
     return {"inner_drive": drive,
-            "strain_expression": f"f_inner_omega_run*step*{deck.fmt(law['dt'])}*"
+            "strain_expression": f"c_inner_ave*step*{deck.fmt(law['dt'])}*"
             f"{deck.fmt(r_in)}/{deck.fmt(gap)}",
             "inner_body": {"infile": infile, "mass": float(m.sum()), "I_zz": I_zz,
                            "torque": torque, "n_grains": n_inner}}
 
 
-def _momentum_residual(thermo, params) -> float:
-    """Torques are averages over every step between rows; flow_lz is the value at the row."""
-    rows = thermo.iloc[1:]
-    span = params["thermo_every"] * params["contact_law"]["dt"]
-    impulse = -(rows["torque_inner"] + rows["torque_outer"]).sum() * span
-    change = thermo["flow_lz"].iloc[-1] - thermo["flow_lz"].iloc[0]
-    scale = rows["torque_inner"].abs().sum() * span
-    return abs(change - impulse) / scale if scale else math.inf
+def thermo_records(table: pd.DataFrame, params: dict) -> pd.DataFrame:
+    """thermo.csv's ring columns from the measured deck's raw records (rows in step order;
+    docs/dem.md "Wall records"). The deck averages only the grains' torque on the inner ring over
+    every step (``torque_inner_steps``); per interval (a, b] of n steps, t = n dt:
+
+    * ``torque_inner``: the inner ring's angular impulse / t, velocity Verlet's mean of each step's
+      end torques: torque_inner_steps + (torque_inner_now(a) - torque_inner_now(b)) / (2 n);
+    * ``torque_outer``: the flowing grains' angular momentum L (orbital + spin; velocity Verlet
+      conserves it exactly) changes by the two rings' angular impulses only:
+      -(L(b) - L(a)) / t - torque_inner;
+    * ``inner_omega_mean``: the ring's rotation angle over the interval / t (one grain's polar
+      angle, unwrapped; the ring turns rigidly about the axis in both controls);
+    * ``pressure_outer``, ``radial_force_inner``, ``radial_force_outer``: the values at the
+      record step (their time means are those of every step, within the statistical error).
+
+    ``torque_outer_now`` (the outer ring's torque at the record step) stays as a check."""
+    dt = params["contact_law"]["dt"]
+    torque_inner = deck.impulse_mean(table, "torque_inner")
+    angle = pd.Series(np.unwrap(table["inner_angle"].to_numpy(float)), index=table.index)
+    derived = {
+        "torque_inner": torque_inner,
+        "torque_outer": -deck.interval_rate(table, "flow_lz", dt) - torque_inner,
+        "inner_omega_mean": angle.diff() / (table["step"].diff() * dt),
+        "pressure_outer": table["pressure_outer_now"],
+        "radial_force_inner": table["radial_force_inner_now"],
+        "radial_force_outer": table["radial_force_outer_now"],
+    }
+    return deck.with_derived(table, derived)
+
+
+def _sampled_deviation(thermo) -> float:
+    """|<torque_outer> - <torque_outer_now>| in standard errors (blocking) of the samples."""
+    from .steady_state import block_standard_error
+
+    sampled = thermo["torque_outer_now"]
+    error = block_standard_error(sampled.to_numpy(float))
+    gap = abs(thermo["torque_outer"].mean() - sampled.mean())
+    return gap / error if error > 0 else (0.0 if gap == 0 else math.inf)
 
 
 def _second_half(thermo):
@@ -324,16 +356,17 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
                                         "max spread of outer-ring grain radial velocities"),
         "preparation_settled": deck.settled(prepare, "outer_r", params["gap"],
                                             SETTLED_TOLERANCE),
-        "pressure_servo": deck.check(abs(p_outer / P - 1), SERVO_TOLERANCE,
-                                     "|time-mean pressure on the outer ring / P - 1|"),
+        "pressure_servo": deck.mean_check(
+            thermo["pressure_outer"], P, SERVO_TOLERANCE,
+            "|time-mean pressure on the outer ring / P - 1| (<= max(tolerance, 3 errors))"),
         "torque_balance": deck.check(
             abs(T_in + T_out) / abs(T_in) if T_in else math.inf, TORQUE_TOLERANCE,
             "|<T_inner + T_outer>| / |<T_inner>| over the measured phase (= |dL_flow/dt| / "
             "|T_inner|: small once steady)", informational=True),
-        "angular_momentum_balance": deck.check(
-            _momentum_residual(thermo, params), MOMENTUM_TOLERANCE,
-            "|change of the flowing grains' angular momentum + angular impulse of their torques "
-            "on the rings| / integral |T_inner| dt (first to last thermo row)"),
+        "torque_outer_sampled": deck.check(
+            _sampled_deviation(thermo), SAMPLED_TOLERANCE,
+            "|<T_outer> from the flow's angular momentum - <T_outer> sampled at the records| / "
+            "standard error of the samples", informational=True),
     }
     measured = {
         "torque_inner": float(T_in), "torque_outer": float(T_out),
@@ -354,7 +387,7 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
             -thermo["torque_inner"] / (2 * math.pi * r_in**2), tau, SHEAR_STRESS_TOLERANCE,
             "|time-mean shear stress of the grains on the inner ring / loading.shear_stress - 1|"
             " (<= max(tolerance, 3 errors))")
-        Omega = float(thermo["inner_omega_mean"].mean())  # every step of the measured phase
+        Omega = float(thermo["inner_omega_mean"].mean())  # the ring's rotation angle / time
         V = Omega * r_in
         measured.update(wall_omega_mean=Omega,
                         wall_omega_last=float(thermo["inner_omega_mean"].iloc[-1]),
@@ -370,8 +403,8 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
 
 def _measured_strain(out: Path, params: dict) -> None:
     """Stress control: thermo.csv's strain = r_inner / gap x the ring's rotation angle, the sum
-    of its rotation rate averaged over every step between records times their time span (exact
-    over a continued run too; the deck's column is a running estimate for progress only)."""
+    of its mean rotation rate over each record interval times the interval (exact over a
+    continued run too; the deck's column is an estimate for progress only)."""
     path = Path(out) / "thermo.csv"
     thermo = pd.read_csv(path)
     span = np.diff(np.concatenate(([0], thermo["step"].to_numpy()))) * params["contact_law"]["dt"]
@@ -389,8 +422,8 @@ def progress_prepare(row: dict) -> str:
 
 def progress_shear(row: dict) -> str:
     return (f"shear step {row['step']}  strain {float(row['strain']):.3f}  "
-            f"p_outer {float(row['pressure_outer']):.3f}  "
-            f"T_inner {float(row['torque_inner']):.3f}")
+            f"p_outer {float(row['pressure_outer_now']):.3f}  "
+            f"T_inner {float(row['torque_inner_steps']):.3f}")
 
 
 def _polar(atoms):

@@ -165,6 +165,33 @@ def read_thermo(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     return pd.read_csv(out / "thermo.csv"), pd.read_csv(out / "thermo.prepare.csv")
 
 
+# ---- record-interval means from values at the record steps (docs/dem.md, "Wall records") -------
+# A raw measured-phase record holds, per row b (interval (a, b] since the previous row a, n steps):
+# every-step means over steps a+1..b (``*_steps``), values at step b (``*_now``), and extensive
+# sums (momenta, mass-weighted positions). thermo.csv's interval means follow exactly.
+
+def impulse_mean(table: pd.DataFrame, column: str) -> pd.Series:
+    """The impulse / (n dt) of a force over each interval (velocity Verlet: the mean of each
+    step's two end forces) = ``column``_steps + (``column``_now(a) - ``column``_now(b)) / (2 n)."""
+    now = table[f"{column}_now"]
+    return table[f"{column}_steps"] + (now.shift() - now) / (2 * table["step"].diff())
+
+
+def interval_rate(table: pd.DataFrame, column: str, dt: float) -> pd.Series:
+    """(``column``(b) - ``column``(a)) / (n dt): e.g. the impulse per time from a momentum, the
+    mean velocity from a position (exact: positions advance by the half-step velocities)."""
+    return table[column].diff() / (table["step"].diff() * dt)
+
+
+def with_derived(table: pd.DataFrame, derived: dict[str, pd.Series]) -> pd.DataFrame:
+    """``table`` with the ``derived`` columns; a row without an earlier record (NaN) keeps the
+    value it has (the first row of a continued thermo.csv, derived when it was written)."""
+    table = table.copy()
+    for column, values in derived.items():
+        table[column] = values.where(values.notna(), table[column]) if column in table else values
+    return table
+
+
 def settled(prepare: pd.DataFrame, column: str, scale: float, tolerance: float = 0.01) -> dict:
     """Range of ``column`` over the last 20 % of the preparation / ``scale``."""
     tail = prepare[prepare["time"] >= 0.8 * prepare["time"].iloc[-1]]

@@ -241,4 +241,22 @@ def run_engine(engine: Engine, deck: str, log: str, cwd: Path, np: int, case_nam
         kind = "lost atoms" if error and "Lost atoms" in error else "engine error"
         detail = error or f"exit status {proc.returncode} (see {screen})"
         raise EngineError(f"case '{case_name}': {kind} in {cwd / log}: {detail}")
+    if np > 1:
+        ranks = processor_grid_ranks(cwd / log)
+        if ranks is not None and ranks != np:
+            raise EngineError(
+                f"case '{case_name}': --np {np}, but {cwd / log} reports {ranks} MPI rank(s): "
+                f"{engine.mpirun} does not belong to the MPI library {engine.executable} was "
+                "built with (each rank ran its own serial copy, writing the same files)")
     return wall
+
+
+def processor_grid_ranks(log: Path) -> int | None:
+    """The number of MPI ranks a LAMMPS/LIGGGHTS log reports ('A by B by C MPI processor grid',
+    the first one), or None if it reports none."""
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return None
+    match = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid", text)
+    return int(match[1]) * int(match[2]) * int(match[3]) if match else None

@@ -29,6 +29,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from continuum.case import CaseError, require
 
@@ -190,11 +191,32 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
     return result, measured
 
 
+def thermo_records(table: pd.DataFrame, params: dict) -> pd.DataFrame:
+    """thermo.csv's base-force and flux columns from the measured deck's raw records (rows in step
+    order; docs/dem.md "Wall records"). The deck averages nothing over every step; per interval
+    (a, b] of n steps, t = n dt, exactly:
+
+    * ``base_f{x,n}_per_area``: the flowing grains' momentum p changes by the base's impulse and
+      gravity's (their mutual forces cancel): the grains' force on the base =
+      (-(p(b) - p(a)) / t + M g) / A, g the tilted gravity vector, M the flowing mass;
+    * ``flow_px``: the mean downslope momentum, (X(b) - X(a)) / t with X = M x_cm (unwrapped).
+
+    ``flow_height_mean`` (mean centre height of the flowing grains) and ``surface`` are the values
+    at the record step; ``base_f*_now`` (the base force at the record step) stay as a check."""
+    dt, area, mass = params["contact_law"]["dt"], params["base_area"], params["flow_mass"]
+    g = dict(zip("xyz", params["gravity_vector"], strict=True))
+    derived = {"flow_px": deck.interval_rate(table, "flow_x_mass", dt)}
+    for c, axis in (("x", "x"), ("n", params["n"])):
+        derived[f"base_f{c}_per_area"] = (-deck.interval_rate(table, f"flow_p{c}_now", dt)
+                                          + mass * g[axis]) / area
+    return deck.with_derived(table, derived)
+
+
 def progress_prepare(row: dict) -> str:
     return f"prepare t {float(row['time']):.1f}  mean height {float(row['flow_height_mean']):.3f}"
 
 
 def progress_shear(row: dict) -> str:
     return (f"flow step {row['step']}  t {float(row['time']):.2f}  "
-            f"base sigma_n {-float(row['base_fn_per_area']):.3f}  "
-            f"tau {float(row['base_fx_per_area']):.3f}  p_x {float(row['flow_px']):.3g}")
+            f"base sigma_n {-float(row['base_fn_now']):.3f}  "
+            f"tau {float(row['base_fx_now']):.3f}  p_x {float(row['flow_px_now']):.3g}")

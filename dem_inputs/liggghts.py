@@ -117,7 +117,11 @@ def find_liggghts(candidates: list[Path] | None = None) -> Engine:
             candidates = [Path(p) for p in map(shutil.which, EXECUTABLES) if p]
     for exe in candidates:
         if exe.is_file() and os.access(exe, os.X_OK):
-            mpirun = shutil.which("mpirun")
+            # the mpirun of the MPI library LIGGGHTS is built with: the one beside it (Debian:
+            # /usr/bin/mpirun, OpenMPI), not the first on PATH (a venv's lammps[mpi] wheel puts
+            # MPICH's there: every rank would run its own serial copy)
+            beside = exe.parent / "mpirun"
+            mpirun = str(beside) if beside.is_file() else shutil.which("mpirun")
             env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
             return Engine("liggghts", exe, _version(exe), Path(mpirun) if mpirun else None, env,
                           prefix=["stdbuf", "-oL"])
@@ -200,19 +204,27 @@ def continuation_deck(shear: str, restart: str) -> str:
     """:func:`dem_inputs.deck.continuation_deck` for a LIGGGHTS measured-phase deck: the same
     continuation (``restart`` instead of prepare.restart, no reset_timestep, no velocity lines,
     thermo.continue.raw.csv, frames first_frame..last_frame), and the frames' ``compute
-    pair/gran/local`` moved before the deck's first ``run``: LIGGGHTS 3.8 refuses that compute
-    after a run at step > 0 except while the restart's fix data are still pending (before the first
-    run after read_restart)."""
+    pair/gran/local`` and any ``fix move`` moved before the deck's first ``run``: LIGGGHTS 3.8
+    refuses that compute after a run at step > 0 except while the restart's fix data are still
+    pending (before the first run after read_restart), and a fix move defined after that run
+    would start from the restart's positions instead of the origin stored in the restart (the
+    annulus' inner ring: rotated positions equal to round-off only)."""
     from .deck import continuation_deck as lammps_continuation
 
     lines = lammps_continuation(shear, restart).splitlines()
     first_run = next(i for i, line in enumerate(lines) if line.split()[:1] == ["run"])
-    moved = [line for line in lines[first_run:]
-             if line.split()[:1] == ["compute"] and "pair/gran/local" in line.split()]
+
+    def pending(line: str) -> bool:  # needs the restart's pending data: before the first run
+        words = line.split()
+        return (words[:1] == ["compute"] and "pair/gran/local" in words) or (
+            words[:1] == ["fix"] and words[3:4] == ["move"])
+
+    moved = [line for line in lines[first_run:] if pending(line)]
     if moved:
         lines = [line for line in lines if line not in moved]
-        lines[first_run:first_run] = ["# continuation: the frames' pair/gran/local compute "
-                                      "defined before the first run (LIGGGHTS 3.8)", *moved]
+        lines[first_run:first_run] = ["# continuation: the frames' pair/gran/local compute and "
+                                      "fix move (its stored origin) before the first run "
+                                      "(LIGGGHTS 3.8)", *moved]
     return "\n".join(lines) + "\n"
 
 

@@ -220,9 +220,9 @@ def template_values(params: dict) -> dict:
     return {
         "stress_drive": "# stress control: x force = grains' average + tau A / n_top per grain "
         "(same fix IDs: replaced in place)\n"
-        "fix             top_hold top_wall setforce NULL NULL 0.0\n"
         "fix             top_load top_wall aveforce "
-        f"{deck.fmt(params['shear_stress'] * area / n_top)} v_top_load_per_grain NULL"
+        f"{deck.fmt(params['shear_stress'] * area / n_top)} v_top_load_per_grain NULL\n"
+        "fix             top_hold top_wall setforce NULL NULL 0.0"
         if stress else "# velocity control: x velocity imposed (setforce 0 above)",
         "strain_expression": "(xcm(top_wall,x)-v_top_x0)/@H_nominal".replace(
             "@H_nominal", deck.fmt(params["H_nominal"])) if stress else
@@ -311,21 +311,15 @@ def thermo_records(table: pd.DataFrame, params: dict) -> pd.DataFrame:
 
     A row without an earlier record keeps the values it has (the first row of a continued
     thermo.csv); the runner drops the step-0 row after this."""
-    table = table.copy()
-    n = table["step"].diff()
-    span = n * params["contact_law"]["dt"]
-    area = params["wall_area"]
+    dt, area = params["contact_law"]["dt"], params["wall_area"]
     body = {"x": 0.0, "y": -params["gravity"] * params["flow_mass"] / area}
-    derived = {"top_vx": table["top_x"].diff() / span}
+    derived = {"top_vx": deck.interval_rate(table, "top_x", dt)}
     for c in ("x", "y"):
-        now = table[f"top_f{c}_now"]
-        top = table[f"top_f{c}_steps"] + (now.shift() - now) / (2 * n)
+        top = deck.impulse_mean(table, f"top_f{c}")
         derived[f"top_f{c}_per_length"] = top
-        derived[f"bottom_f{c}_per_length"] = -table[f"flow_p{c}"].diff() / (span * area) - top \
-            + body[c]
-    for column, values in derived.items():
-        table[column] = values.where(values.notna(), table[column]) if column in table else values
-    return table
+        flow = deck.interval_rate(table, f"flow_p{c}_now", dt)
+        derived[f"bottom_f{c}_per_length"] = -flow / area - top + body[c]
+    return deck.with_derived(table, derived)
 
 
 def _tail(prepare: pd.DataFrame) -> pd.DataFrame:

@@ -25,6 +25,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from continuum.case import CaseError, require
 
@@ -188,6 +189,29 @@ def checks(out: Path, params: dict) -> tuple[dict, dict]:
     return result, measured
 
 
+def thermo_records(table: pd.DataFrame, params: dict) -> pd.DataFrame:
+    """thermo.csv's wall-force and flux columns from the measured deck's raw records (rows in
+    step order; docs/dem.md "Wall records"). The deck averages only the grains' force on the right
+    wall over every step (``right_f*_steps``); per interval (a, b] of n steps, t = n dt, exactly:
+
+    * ``right_f{x,y}_per_area``: the right wall's impulse / (t A), velocity Verlet's mean of each
+      step's end forces: right_f_steps + (right_f_now(a) - right_f_now(b)) / (2 n);
+    * ``left_f{x,y}_per_area``: from the flowing grains' momentum p (the walls' and gravity's
+      impulses change it): -(p(b) - p(a)) / (t A) - right_f (- M g / A along y);
+    * ``flow_py``: the mean momentum along the flow, (Y(b) - Y(a)) / t, Y = M y_cm (unwrapped).
+
+    ``left_f*_now`` (the left wall's force at the record step) stay as a check."""
+    dt, area = params["contact_law"]["dt"], params["wall_area"]
+    body = {"x": 0.0, "y": -params["gravity"] * params["flow_mass"] / area}
+    derived = {"flow_py": deck.interval_rate(table, "flow_y_mass", dt)}
+    for c in ("x", "y"):
+        right = deck.impulse_mean(table, f"right_f{c}")
+        derived[f"right_f{c}_per_area"] = right
+        flow = deck.interval_rate(table, f"flow_p{c}_now", dt)
+        derived[f"left_f{c}_per_area"] = -flow / area - right + body[c]
+    return deck.with_derived(table, derived)
+
+
 def progress_prepare(row: dict) -> str:
     return f"prepare t {float(row['time']):.1f}  wall gap {float(row['wall_gap']):.3f}  " \
            f"sigma_xx {float(row['right_fx_per_area']):.3f}"
@@ -195,5 +219,5 @@ def progress_prepare(row: dict) -> str:
 
 def progress_shear(row: dict) -> str:
     return (f"flow step {row['step']}  t {float(row['time']):.2f}  "
-            f"sigma_xx {float(row['right_fx_per_area']):.3f}  "
-            f"-p_y {-float(row['flow_py']):.3g}")
+            f"sigma_xx {float(row['right_fx_steps']):.3f}  "
+            f"-p_y {-float(row['flow_py_now']):.3g}")

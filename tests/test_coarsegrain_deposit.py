@@ -178,7 +178,8 @@ def test_bad_contact_frames_raise_before_any_deposit():
         acc.add(atoms_frame(y), contacts_frame([1, 2], [2, 1], d, f))
     with pytest.raises(DumpError, match="not in"):
         acc.add(atoms_frame(y), contacts_frame([1, 9], [2, 1], d, f))
-    assert acc.sums.frames == 0 and (acc.sums._slab is None or not acc.sums._slab.any())
+    assert acc.sums.frames == 0 and (acc.sums._slab is None or not (
+        acc.sums._slab.any() or acc.sums._work.any()))
 
 
 def _held(obj, seen=None) -> dict[str, int]:

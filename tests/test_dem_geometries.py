@@ -187,6 +187,19 @@ def test_inclined_chute_base_carries_the_normal_weight(geometry_run, name):
     assert (flow[normal] > 0).all()
     assert meas["flow_rate"] > 0 and meas["velocity_mean_last"] > 0
     assert m["theta_deg"] == case["domain"]["theta_deg"] and normal in m["frame"]
+    thermo = pd.read_csv(out / "thermo.csv")
+    for c in "xn":  # the base force, derived from the flow's momentum, against its samples
+        assert_matches_sampled(thermo, f"base_f{c}_per_area", f"base_f{c}_now")
+
+
+def assert_matches_sampled(thermo: pd.DataFrame, derived: str, sampled: str) -> None:
+    """The time mean of a wall force derived from the flow's momentum (the geometry's
+    thermo_records) = the time mean of the same force sampled at the record steps (compute
+    reduce), within 4 standard errors of the samples: an independent check of the derivation."""
+    x = thermo[sampled]
+    error = x.std() / np.sqrt(len(x))
+    print(f"{derived}: {thermo[derived].mean():.4f}, sampled {x.mean():.4f} +- {error:.4f}")
+    assert thermo[derived].mean() == pytest.approx(x.mean(), abs=4 * error)
 
 
 @pytest.mark.dem
@@ -210,6 +223,8 @@ def test_vertical_chute_walls_carry_the_weight(geometry_run):
         * m["thermo_every"] * m["dt"]
     assert wall_impulse - mass * g * span == pytest.approx(momentum[s2] - momentum[s1],
                                                            abs=1e-4 * mass * g * span)
+    for c in "xy":
+        assert_matches_sampled(thermo, f"left_f{c}_per_area", f"left_f{c}_now")
     assert meas["wall_force_over_weight_second_half"] == pytest.approx(1.0, abs=0.02)
     assert meas["shear_stress_left"] + meas["shear_stress_right"] == pytest.approx(
         2 * meas["weight_per_wall_area"], rel=0.05)
@@ -322,17 +337,20 @@ def test_annular_rings_are_rigid(geometry_run):
 
 @pytest.mark.dem
 def test_annular_torque_and_pressure_balance(geometry_run):
-    """Exact: change of the flowing grains' angular momentum = angular impulse of the rings.
-    Time means: outer pressure = P (servo, 3 %), T_inner = -T_outer within a few % and within
-    3 block standard errors, tau(r) = T / (2 pi r^2) on both rings."""
+    """Exact: change of the flowing grains' angular momentum = angular impulse of the rings (the
+    dumps against thermo.csv, whose outer torque comes from the flow's angular momentum at the
+    records); that outer torque also equals its samples at the records (compute reduce) within 4
+    standard errors. Time means: outer pressure = P (servo, 3 %), T_inner = -T_outer within a few
+    % and within 3 block standard errors, tau(r) = T / (2 pi r^2) on both rings."""
     from dem_inputs.steady_state import block_standard_error
 
     case, m, out = geometry_run("tiny_annular")
     meas = m["measured"]
-    print("annular measured:", meas, m["checks"]["angular_momentum_balance"])
+    print("annular measured:", meas, m["checks"]["torque_outer_sampled"])
     thermo = pd.read_csv(out / "thermo.csv")
-    assert m["checks"]["angular_momentum_balance"]["value"] < 1e-3
-    # the same from the dumps: angular momentum (orbital + spin) of the flowing grains
+    assert m["checks"]["torque_outer_sampled"]["value"] < 4
+    assert_matches_sampled(thermo, "torque_outer", "torque_outer_now")
+    # angular momentum (orbital + spin) of the flowing grains in the dumps
     L = {}
     for header, atoms in frames(out, "atoms"):
         f = atoms[atoms["type"] == 1]
@@ -342,7 +360,7 @@ def test_annular_torque_and_pressure_balance(geometry_run):
     rows = thermo[(thermo["step"] > s1) & (thermo["step"] <= s2)]
     impulse = -(rows["torque_inner"] + rows["torque_outer"]).sum() * m["thermo_every"] * m["dt"]
     scale = rows["torque_inner"].abs().sum() * m["thermo_every"] * m["dt"]
-    assert L[s2] - L[s1] == pytest.approx(impulse, abs=1e-3 * scale)
+    assert L[s2] - L[s1] == pytest.approx(impulse, abs=1e-4 * scale)
     P = case["loading"]["pressure"]
     assert meas["pressure_outer"] == pytest.approx(P, rel=0.03)
     T_in, T_out = meas["torque_inner"], meas["torque_outer"]
@@ -369,7 +387,7 @@ def test_annular_3d_is_a_periodic_annulus(geometry_run):
     _, atoms = frames(out, "atoms")[-1]
     assert atoms["z"].between(0, Lz).all() and np.ptp(atoms.loc[atoms["type"] == 2, "z"]) > 0.5
     assert m["measured"]["pressure_outer"] == pytest.approx(1.0, rel=0.05)
-    assert m["L"] == Lz and m["checks"]["angular_momentum_balance"]["pass"]
+    assert m["L"] == Lz and m["checks"]["torque_outer_sampled"]["pass"]
 
 
 # ---- plane shear under stress control --------------------------------------------------------

@@ -566,18 +566,19 @@ def test_liggghts_vertical_chute_walls_carry_the_weight(geometry_runs, name):
 @pytest.mark.dem
 @pytest.mark.parametrize("name", ["annular_shear_2d", "annular_shear_3d"])
 def test_liggghts_annular_torque_and_pressure_balance(geometry_runs, name):
-    """Exact: angular momentum change of the flowing grains = angular impulse of the rings (the
-    check, 1e-3). Time means: outer pressure = P; the grains hold the inner ring back and drag the
-    outer one; outer radius and pressure equal in both engines."""
+    """The outer ring's torque (from the flowing grains' angular momentum) equals its samples at
+    the records within 4 standard errors (the check). Time means: outer pressure = P; the grains
+    hold the inner ring back and drag the outer one; outer radius and pressure equal in both
+    engines."""
     runs = geometry_runs(name)
     case = geometry_case(name)
     _print(name, runs, ["pressure_outer", "torque_inner", "torque_outer", "R_mean",
                         "shear_stress_inner", "mu_wall"])
     for engine, (m, _) in runs.items():
         meas = m["measured"]
-        print(f"{name} {engine}: angular momentum balance "
-              f"{m['checks']['angular_momentum_balance']['value']:.3g}")
-        assert m["checks"]["angular_momentum_balance"]["value"] < 1e-3, engine
+        print(f"{name} {engine}: outer torque against its samples "
+              f"{m['checks']['torque_outer_sampled']['value']:.3g} standard errors")
+        assert m["checks"]["torque_outer_sampled"]["value"] < 4, engine
         assert meas["pressure_outer"] == pytest.approx(1.0, abs=0.03 if case["dimension"] == 2
                                                        else 0.05), engine
         assert meas["torque_inner"] < 0 < meas["torque_outer"], engine
@@ -846,3 +847,45 @@ def test_stress_control_extension_keeps_the_strain_going(stress_runs, tmp_path, 
     assert manifest["measured_phase"]["strain"] == pytest.approx(thermo["strain"].iloc[-1])
     assert manifest["measured_phase"]["time"] == pytest.approx(thermo["time"].iloc[-1])
     assert thermo["time"].iloc[-1] == pytest.approx(1.2 * m["measured_phase"]["time"], rel=1e-6)
+
+
+@pytest.mark.dem
+def test_liggghts_two_ranks_annulus_continues_bit_identically(tmp_path):
+    """LIGGGHTS under MPI (--np 2, Debian's OpenMPI mpirun beside the executable: the log reports
+    a 2-rank processor grid) on the annulus, whose inner ring turns by fix move: a run cut after
+    frame 16 (its frames 17..20 and last restart removed, manifest 'running') continues from the
+    frame-10 restart to thermo.csv and atom frames bit-identical to the uninterrupted run (the
+    continuation defines fix move before its first run, so the ring's stored origin is used)."""
+    import json
+    import shutil
+
+    import pandas as pd
+
+    from dem_inputs.engine import processor_grid_ranks
+    from dem_inputs.runner import restart_files
+
+    liggghts_or_skip()
+    case = load_case(DATA / "tiny_annular.yaml")
+    case["run"] = {**case["run"], "dumps": 20}
+    ref = tmp_path / "uninterrupted"
+    m = run_case(case, ref, engine="liggghts", np=2, say=lambda line: None)
+    assert m["status"] == "complete" and processor_grid_ranks(ref / "log.shear.lammps") == 2
+    every = m["dump_every"]
+    out = tmp_path / "cut"
+    shutil.copytree(ref, out)
+    for step, path in restart_files(out):
+        if step > 10 * every:
+            path.unlink()
+    for path in (out / "dumps").glob("*.*.*"):
+        if int(path.name.split(".")[1]) > 16 * every:
+            path.unlink()
+    manifest = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**manifest, "status": "running"}))
+    m2 = run_case(case, out, engine="liggghts", np=2, say=lambda line: None, resume=True)
+    assert m2["continued_from"]["step"] == 10 * every and m2["status"] == "complete"
+    assert processor_grid_ranks(out / "log.continue.lammps") == 2
+    a, b = pd.read_csv(ref / "thermo.csv"), pd.read_csv(out / "thermo.csv")
+    assert a.shape == b.shape == (20 * every // m["thermo_every"], a.shape[1])
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    for step in frame_list(ref):
+        assert frame_bytes(out, "atoms", step) == frame_bytes(ref, "atoms", step)

@@ -230,3 +230,23 @@ def test_tiny_case_on_debian_lammps(tiny_plane_shear_run, tmp_path, case):
     assert 0.2 < mu_deb < 0.5
     assert abs(mu_deb - mu_whl) < 3 * np.hypot(err_deb, err_whl), (mu_deb, err_deb, mu_whl,
                                                                    err_whl)
+
+
+def test_a_rank_count_the_log_does_not_report_is_an_error(tmp_path):
+    """An mpirun of another MPI library starts np serial copies: each log says 1 rank. The
+    runner reads the processor grid and fails with a message naming both executables."""
+    from dem_inputs.engine import Engine, EngineError, processor_grid_ranks, run_engine
+
+    log = tmp_path / "log.x.lammps"
+    log.write_text("LAMMPS (29 Sep 2021)\n  2 by 3 by 1 MPI processor grid\n")
+    assert processor_grid_ranks(log) == 6
+    log.write_text("no grid here\n")
+    assert processor_grid_ranks(log) is None
+    # a fake 'mpirun' that runs one serial copy writing a 1-rank log
+    fake = tmp_path / "mpirun"
+    fake.write_text("#!/bin/sh\necho '  1 by 1 by 1 MPI processor grid' > log.x.lammps\n")
+    fake.chmod(0o755)
+    engine = Engine("lammps", Path("/bin/true"), "test", fake, {})
+    with pytest.raises(EngineError, match=r"--np 2, but .*log.x.lammps reports 1 MPI rank"):
+        run_engine(engine, "in.x.lammps", "log.x.lammps", tmp_path, 2, "fake", tmp_path / "none",
+                   lambda row: "", say=lambda line: None)
