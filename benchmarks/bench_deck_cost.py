@@ -6,7 +6,8 @@
 Wall-clock differences of a few per cent are not measurable on the shared 2-core VM (the same run
 scatters by +-10 % from minute to minute, docs/dem.md), so this counts the instructions the engine
 executes instead: ``valgrind --tool=cachegrind --cache-sim=no --trace-children=yes`` (the gzip
-children of LAMMPS' .gz dumps included), which gives the same count on every run. For each
+children of LAMMPS' .gz dumps included; OpenMPI's polling daemon orted left out), which gives the
+same count on every run. For each
 geometry it renders the tests' tiny 2D case (tests/data, ``run.dumps`` = ``--frames`` over
 the case's own measured phase), runs its preparation once, then counts
 
@@ -39,7 +40,7 @@ from bench_dem import bare_deck, engines  # noqa: E402
 from continuum.case import load_case  # noqa: E402
 from dem_inputs import render  # noqa: E402
 from dem_inputs.deck import finalize_decks  # noqa: E402
-from dem_inputs.engine import run_engine  # noqa: E402
+from dem_inputs.engine import EngineError, run_engine  # noqa: E402
 
 ROOT = Path(__file__).parent.parent
 CASES = {  # geometry -> tiny 2D case of the tests
@@ -56,8 +57,10 @@ def instructions(eng, out: Path, deck: str, variables: dict[str, int] | None = N
     for p in out.glob("shear.restart.*"):
         p.unlink()
     with tempfile.TemporaryDirectory() as tmp:
+        # (OpenMPI's singleton daemon orted, which Debian's lmp starts, polls for as long as the
+        # run lasts: left out)
         command = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--trace-children=yes",
-                   f"--cachegrind-out-file={tmp}/cg.%p",
+                   "--trace-children-skip=*orted*", f"--cachegrind-out-file={tmp}/cg.%p",
                    *eng.command(deck, "log.count", 1, variables)]
         env = {**os.environ, **eng.env}
         done = subprocess.run(command, cwd=out, env=env, capture_output=True, text=True)
@@ -100,8 +103,12 @@ def main() -> None:
             except ValueError as exc:  # e.g. a deck the 2021 build cannot run
                 print(f"{label:9s} {geometry:15s} skipped: {str(exc)[-90:]}")
                 continue
-            run_engine(eng, "in.prepare.lammps", "log.prepare.lammps", out, 1, case["name"],
-                       out / "thermo.prepare.raw.csv", lambda row: "", say=lambda line: None)
+            try:
+                run_engine(eng, "in.prepare.lammps", "log.prepare.lammps", out, 1, case["name"],
+                           out / "thermo.prepare.raw.csv", lambda row: "", say=lambda line: None)
+            except EngineError as exc:  # e.g. atom variables of radius in the 2021 build
+                print(f"{label:9s} {geometry:15s} skipped: {str(exc)[-90:]}")
+                continue
             os.replace(out / "prepare.restart.partial", out / "prepare.restart")
             (out / "in.bare.lammps").write_text(
                 bare_deck((out / "in.shear.lammps").read_text(), params["shear_steps"]))
