@@ -112,9 +112,14 @@ def main() -> None:
             os.replace(out / "prepare.restart.partial", out / "prepare.restart")
             (out / "in.bare.lammps").write_text(
                 bare_deck((out / "in.shear.lammps").read_text(), params["shear_steps"]))
-            deck = instructions(eng, out, "in.shear.lammps",
-                                {"first_frame": 1, "last_frame": args.frames})
-            bare = instructions(eng, out, "in.bare.lammps")
+            try:
+                deck = instructions(eng, out, "in.shear.lammps",
+                                    {"first_frame": 1, "last_frame": args.frames})
+                bare = instructions(eng, out, "in.bare.lammps")
+            except RuntimeError as exc:
+                print(f"{label:9s} {geometry:15s} skipped: failed, see {out / 'log.count'}"
+                      f" ({str(exc).splitlines()[0][-40:]})")
+                continue
             print(f"{label:9s} {geometry:15s} {params['n_grains']:6d} {params['shear_steps']:7d} "
                   f"{bare / 1e9:11.2f} {deck / bare - 1:+10.1%}", flush=True)
 

@@ -2,8 +2,9 @@
 
 * :class:`FrameBlocks` keeps the block rule of :class:`.averaging.BlockSums` (blocks of
   ``block_len`` frames; at ``2 * max_blocks`` blocks neighbours merge and ``block_len`` doubles)
-  but each frame is deposited straight into the current block's sum (``target`` then ``commit``):
-  no per-frame array and no per-frame copy; all blocks live in one preallocated slab.
+  but each frame is deposited straight into the current block's running sum (``target`` then
+  ``commit``): one persistent work array, which stays in the CPU caches, copied into the slab of
+  complete blocks (one preallocated allocation) when its block is complete; no per-frame array.
 * :class:`FrameSeries` holds the small per-frame scalars for the autocorrelation time. Up to
   ``cap`` rows it is the plain series (identical results); beyond, neighbouring rows are averaged
   pairwise (stride doubles), so memory stays flat in the number of frames. tau_int is then the

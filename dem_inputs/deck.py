@@ -247,10 +247,12 @@ def legacy_syntax(text: str, deck: str) -> str:
     """``text`` in the syntax of LAMMPS 29 Sep 2021 (Debian 12); ValueError naming what is left."""
     for pattern, replacement in LEGACY_RULES:
         text = pattern.sub(replacement, text)
-    for marker, feature in LEGACY_LEFTOVERS.items():
-        if marker in text:
-            raise ValueError(f"{deck}: needs {feature}, which this LAMMPS (29 Sep 2021 syntax) "
-                             "lacks; use LAMMPS >= 2022 (the lammps[mpi] wheel)")
+    found = [feature for marker, feature in LEGACY_LEFTOVERS.items() if marker in text]
+    if re.search(r"^variable\s+\S+\s+atom\s+[^\n#]*\bradius\b", text, re.M):
+        found.append("atom-style variables of radius")  # e.g. the chute surface, annulus spin
+    if found:
+        raise ValueError(f"{deck}: needs {found[0]}, which this LAMMPS (29 Sep 2021 syntax) "
+                         "lacks; use LAMMPS >= 2022 (the lammps[mpi] wheel)")
     return text
 
 

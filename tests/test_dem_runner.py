@@ -78,6 +78,15 @@ def test_legacy_syntax_of_the_rendered_decks(case, tmp_path):
     # a line the rules do not know is refused, naming the deck and the feature
     with pytest.raises(ValueError, match=r"in.x: needs compute pair/local dx dy dz"):
         legacy_syntax("compute c all pair/local dx dy dz eng\n", "in.x")
+    # the chute's free surface and the annulus' spin angular momentum read radius in atom-style
+    # variables, which the 2021 build refuses at run time: refused before anything runs
+    with pytest.raises(ValueError, match=r"in.y: needs atom-style variables of radius"):
+        legacy_syntax("variable        top_edge atom y+radius\n", "in.y")
+    for geometry_case in ("tiny_inclined_chute", "tiny_annular"):
+        with pytest.raises(ValueError, match="atom-style variables of radius"):
+            params = render(load_case(CASE_FILE.parent / f"{geometry_case}.yaml"),
+                            tmp_path / geometry_case)
+            finalize_decks(tmp_path / geometry_case, params, "legacy")
 
 
 def test_continuation_deck_starts_from_the_restart(case, tmp_path):
