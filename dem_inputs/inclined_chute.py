@@ -44,6 +44,7 @@ from .packing import (
     wall_row,
     write_lammps_data,
 )
+from .steady_state import RunSpec
 
 PHI_TARGET = {2: 0.80, 3: 0.58}
 INITIAL_TEMPERATURE = 0.01  # velocity scale of the loose packing, sqrt(g d) units
@@ -220,3 +221,16 @@ def progress_shear(row: dict) -> str:
     return (f"flow step {row['step']}  t {float(row['time']):.2f}  "
             f"base sigma_n {-float(row['base_fn_now']):.3f}  "
             f"tau {float(row['base_fx_now']):.3f}  p_x {float(row['flow_px_now']):.3g}")
+
+
+def steady_state_spec(case: dict) -> RunSpec:
+    """docs/dem.md "Steady state": the base's stresses, the flow's downslope momentum (a run still
+    accelerating from rest drifts), the mean height, and the downslope velocity profile along the
+    base normal (y in 2D, z in 3D)."""
+    normal = "z" if int(case.get("dimension", 2)) == 3 else "y"
+    return RunSpec(
+        series={"base_shear_stress": ("base_fx_per_area", 1.0),
+                "base_normal_stress": ("base_fn_per_area", -1.0),
+                "flow_momentum": ("flow_px", 1.0), "flow_height": ("flow_height_mean", 1.0)},
+        coordinate=lambda a: a[normal].to_numpy(float),
+        velocity=lambda a: a["vx"].to_numpy(float), coordinate_name=normal)

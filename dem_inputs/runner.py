@@ -572,7 +572,7 @@ def run_case(case: dict, out: Path, engine: str | None = None, np: int = 1,
                               f": {details}")
         # flagged (steady: false, warning printed), not failed: docs/dem.md "Steady state"
         manifest["steady_state"] = steady_state.assess_run(
-            out, case, manifest, getattr(geometry, "STEADY_STATE", None), say)
+            out, case, manifest, steady_state.spec_for(geometry, case), say)
         manifest["status"] = "complete"
     except (EngineError, DemRunError, OSError, ValueError, KeyError) as exc:
         manifest["status"] = "failed"

@@ -358,8 +358,18 @@ PLANE_SHEAR = RunSpec(
     coordinate=lambda a: a["y"].to_numpy(float), velocity=lambda a: a["vx"].to_numpy(float),
     coordinate_name="y")
 
-# a new geometry: add its spec here (or give its module a STEADY_STATE RunSpec)
+# a new geometry: add its spec here (or give its module a STEADY_STATE RunSpec, or a
+# steady_state_spec(case) -> RunSpec where the spec depends on the case, e.g. its dimension)
 RUN_SPECS = {"plane_shear": PLANE_SHEAR, "shear_gravity": PLANE_SHEAR}
+
+
+def spec_for(module, case: dict) -> RunSpec | None:
+    """The steady-state spec of ``case``: its geometry module's ``steady_state_spec(case)``, else
+    its ``STEADY_STATE``, else ``RUN_SPECS[geometry]``; None where the geometry has no test."""
+    make = getattr(module, "steady_state_spec", None)
+    if make is not None:
+        return make(case)
+    return getattr(module, "STEADY_STATE", None) or RUN_SPECS.get(case["geometry"])
 
 
 def binned_profiles(frames: list[tuple[np.ndarray, np.ndarray]],

@@ -42,6 +42,7 @@ from .packing import (
     write_lammps_data,
 )
 from .plane_shear import INITIAL_TEMPERATURE, WALL_DAMPING
+from .steady_state import RunSpec
 
 PHI_TARGET = {2: 0.80, 3: 0.58}
 DEFAULT_L = 20.0
@@ -221,3 +222,13 @@ def progress_shear(row: dict) -> str:
     return (f"flow step {row['step']}  t {float(row['time']):.2f}  "
             f"sigma_xx {float(row['right_fx_steps']):.3f}  "
             f"-p_y {-float(row['flow_py_now']):.3g}")
+
+
+# docs/dem.md "Steady state": the right wall's stresses and position, the flow's momentum (a run
+# still accelerating from rest drifts) and the velocity profile across the chute
+STEADY_STATE = RunSpec(
+    series={"wall_shear_stress": ("right_fy_per_area", -1.0),
+            "wall_normal_stress": ("right_fx_per_area", 1.0),
+            "wall_gap": ("wall_gap", 1.0), "flow_momentum": ("flow_py", -1.0)},
+    coordinate=lambda a: a["x"].to_numpy(float), velocity=lambda a: -a["vy"].to_numpy(float),
+    coordinate_name="x")

@@ -190,3 +190,22 @@ def test_summary_table_has_steady_column(tmp_path):
     frame = st.table(tmp_path / "summary.json", tmp_path / "summary.tsv")
     assert list(frame.columns[:2]) == ["case", "steady"]
     assert frame["steady"].tolist() == [True, False, False, None]
+
+
+@pytest.mark.dem
+def test_chute_starting_from_rest_is_not_steady_from_its_start(long_inclined_chute_run):
+    """The inclined chute's measured phase starts from rest (the tilted gravity accelerates it
+    from 0 to p_x ~ 150 over the first ~4 of 10 windows): its momentum criterion must reject the
+    first window, while the base normal stress (the weight's normal part, no transient) passes
+    from window 0. The verdict is in the manifest with the criteria the geometry declares."""
+    manifest = json.loads((long_inclined_chute_run / "manifest.json").read_text())
+    block = manifest["steady_state"]
+    crits = block["criteria"]
+    assert set(crits) == {"base_shear_stress", "base_normal_stress", "flow_momentum",
+                          "flow_height", "velocity_profile_y"}
+    momentum = crits["flow_momentum"]
+    assert momentum["start_window"] is None or momentum["start_window"] >= 2
+    assert crits["base_normal_stress"]["start_window"] == 0
+    assert block["start_window"] is None or block["start_window"] >= 2
+    if not block["steady"]:
+        assert "drifts" in block["reason"] or "does not settle" in block["reason"]
