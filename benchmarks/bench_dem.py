@@ -2,6 +2,7 @@
 
     python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--frame-strain 0.1] [--frames N]
                                    [--repeat 3] [--quick]
+                                   [--steady-strain 5] [--only-steady]
 
 For every engine found (the lammps[mpi] wheel's lmp, Debian's /usr/bin/lmp, LIGGGHTS) and
 about 1e3, 4e3 and 1.6e4 grains (H = 25, L = 40, 160, 640: the wider boxes split along x), it
@@ -17,7 +18,10 @@ and prints the engine's speed (bare run, LAMMPS 'Loop time': steps/s and atom-st
 deck's extra cost over bare, (deck wall - bare wall) / bare loop time (the same start-up cancels;
 the frames' run 0, dumps, records and restarts remain), and the runner's post-processing of the
 frames (contact sums; legacy LAMMPS: also branch vectors and column names). Then the time to
-steady state of the tiny CI cases (manifest steady_state block of real run_case runs).
+steady state (manifest steady_state block of real run_case runs, wheel LAMMPS, default
+preparation) of the tiny test cases (1 rank) and of the three sizes at V = 2 (``--steady-strain``,
+default 5, 10 frames per strain; 1e3 at 1 and 2 ranks, the larger at 2): the wall clock up to the
+detected start of steady flow (``--only-steady`` runs just these).
 """
 
 from __future__ import annotations
@@ -129,6 +133,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3,
                         help="timings per run; the fastest deck and bare runs are compared")
     parser.add_argument("--quick", action="store_true", help="1e3 grains only, no CI cases")
+    parser.add_argument("--steady-strain", type=float, default=5.0,
+                        help="strain of the time-to-steady-state runs per size (default 5)")
+    parser.add_argument("--only-steady", action="store_true",
+                        help="only the time-to-steady-state runs")
     args = parser.parse_args()
     tiny = load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml")
     print(f"# bench_dem {datetime.date.today()} on {platform.node()} ({os.cpu_count()} cores, "
@@ -137,7 +145,7 @@ def main() -> None:
           f"{args.frames or FRAMES}; best of {args.repeat}")
     print(f"{'engine':9s} {'grains':>6s} {'np':>2s} {'steps/s':>8s} {'M atom-st/s':>11s} "
           f"{'deck extra':>10s} {'post s':>6s}")
-    for label, eng in engines():
+    for label, eng in ([] if args.only_steady else engines()):
         for size, L in SIZES.items():
             if args.quick and size != "1e3":
                 continue
@@ -174,20 +182,37 @@ def main() -> None:
                       f"{post:6.2f}", flush=True)
     if args.quick:
         return
-    print("\n# time to steady state, tiny CI cases (wheel LAMMPS, np 1; run_case wall clock)")
-    ci = load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml")
-    for name, file in (("tiny_plane_shear", None), ("long_plane_shear", "long_plane_shear")):
-        case = ci if file is None else load_case(ROOT / "tests" / "data" / f"{file}.yaml")
+    print("\n# time to steady state (wheel LAMMPS, run_case: default preparation, then the "
+          "steady-state test of the manifest; to steady = wall clock - shear loop + shear loop "
+          "x start_step / end_step)")
+    runs = [("tiny_plane_shear", load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml"), 1),
+            ("long_plane_shear", load_case(ROOT / "tests" / "data" / "long_plane_shear.yaml"), 1)]
+    for size, L in SIZES.items():
+        case = copy.deepcopy(tiny)
+        case["name"] = f"steady_{size}"
+        case["domain"] = {"H": 25.0, "L": L}
+        case["loading"]["wall_velocity"] = 2.0
+        case["run"] = {"strain": args.steady_strain, "dumps": 10 * int(args.steady_strain),
+                       "seed": 7, "transient_strain": 1.0}
+        runs += [(f"H 25 L {L:g}", case, np_ranks) for np_ranks in (1, 2)
+                 if np_ranks == 2 or size == "1e3"]
+    for name, case, np_ranks in runs:
+        out = args.out / "steady" / f"{case['name']}_np{np_ranks}"
+        shutil.rmtree(out, ignore_errors=True)
         start = time.perf_counter()
-        m = run_case(case, args.out / "ci" / name, say=lambda line: None)
+        m = run_case(case, out, np=np_ranks, say=lambda line: None)
         wall = time.perf_counter() - start
         s = m["steady_state"]
-        when = (f"steady from strain {s['start_strain']:.2f} (t = {s['start_time']:.1f}, "
-                f"window {s['start_window']}/{s['n_windows']})" if s["steady"]
-                else f"not steady: {s['reason'][:70]}")
-        print(f"{name:17s} strain {m['measured_phase']['strain']:.1f}, {m['n_grains']} grains, "
-              f"{wall:5.1f} s: {when}")
-
+        shear = loop_seconds(out / "log.shear.lammps")
+        if s["steady"]:
+            to_steady = wall - shear + shear * s["start_step"] / s["end_step"]
+            when = (f"steady from strain {s['start_strain']:.2f} (window {s['start_window']}/"
+                    f"{s['n_windows']}): {to_steady:6.1f} s to steady")
+        else:
+            when = f"not steady: {s['reason'][:80]}"
+        print(f"{name:17s} {m['n_grains']:6d} grains np {np_ranks} strain "
+              f"{m['measured_phase']['strain']:.1f}, run {wall:6.1f} s (shear loop {shear:6.1f} s)"
+              f": {when}", flush=True)
 
 if __name__ == "__main__":
     main()

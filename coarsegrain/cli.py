@@ -106,8 +106,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _grid(args, case) -> int:
-    from .grid2d import grid_fields, write_grid
+    from .grid2d import GRID_SUFFIXES, grid_fields, write_grid
 
+    if Path(args.out).suffix not in GRID_SUFFIXES:  # before reading any frame
+        raise DumpError(f"--out {args.out}: must end in {' or '.join(GRID_SUFFIXES)}")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         xc, yc, fields, meta = grid_fields(args.inputs, case, kernel=args.kernel,

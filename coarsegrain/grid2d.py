@@ -12,20 +12,30 @@ Fields (the 1D profile's definitions, docs/coarsegrain.md): n, rho, phi, velocit
 sum_c f_a d_b int_0^1 psi psi along the branch (Gauss-Legendre, ``GAUSS_POINTS`` points: the
 product kernel has no closed-form line integral), total s<ab> and p = tr s / dim. The x-average
 of a 2D density is the 1D profile (tests/test_coarsegrain_grid2d.py).
+
+Errors: the frames' kernel sums are kept in time blocks (:class:`.averaging.BlockSums`, bounded
+memory); the block length is 3 tau_int of the frames' grid totals (momentum, kinetic and contact
+stress sums; :class:`.streams.FrameSeries`), every field is derived from each block's mean sums
+as from the window's, and ``<field>_err`` is the standard error over the blocks, as for the 1D
+profiles.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from scipy import sparse
 
+from .averaging import BlockSums, standard_error
 from .geometry import ProfileGeometry
 from .kernels import Kernel
 from .readers import ATOM_COLUMNS_REQUIRED, CONTACT_COLUMNS_REQUIRED, DumpError, Frame
+from .streams import FrameSeries
 
 GAUSS_POINTS = 5
+GRID_SUFFIXES = (".npz", ".csv")
 
 
 def kernel_matrix(kernel: Kernel, pos: np.ndarray, centres: np.ndarray,
@@ -53,7 +63,8 @@ def kernel_matrix(kernel: Kernel, pos: np.ndarray, centres: np.ndarray,
 
 
 class GridAccumulator:
-    """Window sums of per-frame 2D kernel sums; :meth:`fields` gives the window-mean fields."""
+    """Block sums of per-frame 2D kernel sums; :meth:`fields` gives the window-mean fields and
+    their block standard errors (``<field>_err``); ``block_info`` says how they were blocked."""
 
     def __init__(self, geometry: ProfileGeometry, kernel: Kernel, dim: int, xc: np.ndarray,
                  yc: np.ndarray):
@@ -67,8 +78,9 @@ class GridAccumulator:
         self.names = ["n", "m", "vol"] + [f"j{a}" for a in self.comps] + \
             [f"K{a}{b}" for a in self.comps for b in self.comps]
         self.contact_names = [f"c{a}{b}" for a in self.comps for b in self.comps]
-        self.total: np.ndarray | None = None
-        self.frames = 0
+        self.sums = BlockSums()
+        self.series = FrameSeries()  # per-frame grid totals, for the block length
+        self.block_info: dict = {}
         self.have_contacts = None
         self.period = None
 
@@ -123,8 +135,8 @@ class GridAccumulator:
                                   axis=2)
         scale = 1.0 if dim == 2 else 1.0 / float(atoms.lengths[3 - self.ax_x - self.ax_y])
         sums *= scale
-        self.total = sums if self.total is None else self.total + sums
-        self.frames += 1
+        self.sums.add(sums)
+        self.series.append(sums.sum(axis=(0, 1))[len(("n", "m", "vol")):])
 
     def _contacts(self, atoms, contacts, y_all, xbox):
         contacts.require(CONTACT_COLUMNS_REQUIRED)
@@ -151,11 +163,31 @@ class GridAccumulator:
         py = kernel_matrix(self.kernel, ys, self.yc)
         return self._sums(px, py, ws)
 
+    @property
+    def frames(self) -> int:
+        return self.sums.frames
+
     def fields(self) -> dict[str, np.ndarray]:
-        """Window-mean fields, each (bins_x, bins_y)."""
+        """Window-mean fields, each (bins_x, bins_y), and their block errors ``<field>_err``."""
         if not self.frames:
             raise DumpError("no frames in the averaging window")
-        mean = self.total / self.frames
+        length, tau, enough = self.series.block_length(self.frames)
+        if not enough:
+            warnings.warn(f"averaging window of {self.frames} frames holds fewer than 5 blocks "
+                          f"of 3 tau_int ({tau:.1f} frames): errors may be underestimated",
+                          stacklevel=2)
+        blocks = self.sums.block_means(length)
+        out = self._derive(self.sums.mean())
+        per_block = [self._derive(b) for b in blocks]
+        for name in list(out):
+            out[f"{name}_err"] = (standard_error(np.stack([b[name] for b in per_block]))
+                                  if per_block else np.full_like(out[name], np.nan))
+        self.block_info = {"tau_int_frames": tau, "blocks": len(blocks),
+                           "block_frames": max(length, self.sums.block_len)}
+        return out
+
+    def _derive(self, mean: np.ndarray) -> dict[str, np.ndarray]:
+        """Fields from mean kernel sums (bins_x, bins_y, channels)."""
         raw = {name: mean[:, :, i] for i, name in enumerate(self.names)}
         if self.have_contacts:
             off = len(self.names)
@@ -230,7 +262,9 @@ def grid_fields(inputs, case: dict, *, kernel: str = "gaussian", width: float = 
             "axes": [co.labels[co.flow_axis], co.labels[co.gradient_axis]],
             "bins": [bins_x, bins_y], "contact_quadrature_points": GAUSS_POINTS,
             "stress_source": "contact" if acc.have_contacts else None}
-    return acc.xc, acc.yc, acc.fields(), meta
+    fields = acc.fields()
+    meta.update(acc.block_info)
+    return acc.xc, acc.yc, fields, meta
 
 
 def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
@@ -251,8 +285,8 @@ def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
                               **{k: v.ravel() for k, v in fields.items()}})
         _atomic_write(out, lambda f: table.to_csv(f, index=False, float_format="%.10g"))
     else:
-        if out.suffix != ".npz":
-            raise DumpError(f"{out}: output must end in .npz or .csv")
+        if out.suffix not in GRID_SUFFIXES:
+            raise DumpError(f"{out}: output must end in {' or '.join(GRID_SUFFIXES)}")
         with open(out, "wb") as f:
             np.savez(f, **{axes[0]: xc, axes[1]: yc}, **fields)
     js = out.with_suffix(".json")

@@ -119,3 +119,62 @@ def test_cli_grid_npz_and_csv(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "g.txt" in err[0]
     assert CONTACT_COLS[0] == "id1"
+
+
+def _frames(count, n=500):
+    """Independent synthetic frames (each its own grains) with their exact window inputs."""
+    out = []
+    for seed in range(count):
+        x, y, m, vx, vy = grains(n, seed=100 + seed)
+        out.append(atoms_frame(y, vx, vy, mass=m, x=x, lx=LX, step=seed))
+    return out
+
+
+def test_grid_errors_are_the_scatter_of_the_block_fields():
+    """<field>_err = std(block fields, ddof 1) / sqrt(blocks), each block's fields derived from
+    its own frames (here: separate accumulators over the same frames), ratios (vx) included."""
+    k = make_kernel("gaussian", 1.0)
+    xc = (np.arange(10) + 0.5) * LX / 10
+    yc = np.linspace(3, 17, 15)
+    frames = _frames(40)
+    acc = GridAccumulator(PLANE, k, 2, xc, yc)
+    for f in frames:
+        acc.add(f, None)
+    out = acc.fields()
+    length, nb = acc.block_info["block_frames"], acc.block_info["blocks"]
+    assert nb >= 5 and length * nb <= 40
+    per_block = []
+    for b in range(nb):
+        one = GridAccumulator(PLANE, k, 2, xc, yc)
+        for f in frames[b * length:(b + 1) * length]:
+            one.add(f, None)
+        with pytest.warns(UserWarning, match="fewer than 5 blocks"):
+            per_block.append(one.fields())
+    for name in ("rho", "vx", "syy_kinetic"):
+        blocks = np.stack([p[name] for p in per_block])
+        expected = blocks.std(axis=0, ddof=1) / np.sqrt(nb)
+        assert np.allclose(out[f"{name}_err"], expected, rtol=1e-10, atol=1e-15), name
+
+
+def test_grid_errors_match_the_frame_scatter_of_independent_frames():
+    """Independent frames: the block error of rho is the frames' scatter / sqrt(frames) (tau_int
+    0.5), to the sampling error of a standard deviation from ~20 blocks (mean over bins)."""
+    k = make_kernel("lucy", 1.5)
+    xc = (np.arange(10) + 0.5) * LX / 10
+    yc = np.linspace(4, 16, 13)
+    frames = _frames(80, n=300)
+    acc = GridAccumulator(PLANE, k, 2, xc, yc)
+    single = []
+    for f in frames:
+        acc.add(f, None)
+        one = GridAccumulator(PLANE, k, 2, xc, yc)
+        one.add(f, None)
+        with pytest.warns(UserWarning):
+            single.append(one.fields()["rho"])
+    out = acc.fields()
+    assert acc.block_info["tau_int_frames"] < 1.0
+    direct = np.std(single, axis=0, ddof=1) / np.sqrt(len(frames))
+    ratio = out["rho_err"] / direct
+    print("rho_err / direct:", ratio.mean().round(3), "blocks", acc.block_info)
+    assert 0.85 < ratio.mean() < 1.15
+    assert np.allclose(out["rho"], np.mean(single, axis=0), rtol=1e-12)
