@@ -19,7 +19,8 @@ deck's extra cost over bare, (deck wall - bare wall) / bare loop time (the same 
 the frames' run 0, dumps, records and restarts remain), and the runner's post-processing of the
 frames (contact sums; legacy LAMMPS: also branch vectors and column names). Then the time to
 steady state (manifest steady_state block of real run_case runs, wheel LAMMPS, default
-preparation) of the tiny test cases (1 rank) and of the three sizes at V = 2 (``--steady-strain``,
+preparation) of the tiny plane-shear and annulus test cases and two flowing chutes
+(benchmarks/cases; 1 rank) and of the three sizes at V = 2 (``--steady-strain``,
 default 5, 10 frames per strain; 1e3 at 1 and 2 ranks, the larger at 2): the wall clock up to the
 detected start of steady flow (``--only-steady`` runs just these).
 """
@@ -74,6 +75,8 @@ def bare_deck(shear: str, steps: int) -> str:
         words = line.split()
         if not words or (words[0] == "fix" and words[1] in (
                 "record", "wall_force_avg", "base_force_avg")):
+            continue
+        if words[0] == "print" and "thermo.start.raw.csv" in line:  # LIGGGHTS' start record
             continue
         if words[0] == "thermo_style":
             line = "thermo_style    custom step atoms"
@@ -185,8 +188,10 @@ def main() -> None:
     print("\n# time to steady state (wheel LAMMPS, run_case: default preparation, then the "
           "steady-state test of the manifest; to steady = wall clock - shear loop + shear loop "
           "x start_step / end_step)")
-    runs = [("tiny_plane_shear", load_case(ROOT / "tests" / "data" / "tiny_plane_shear.yaml"), 1),
-            ("long_plane_shear", load_case(ROOT / "tests" / "data" / "long_plane_shear.yaml"), 1)]
+    runs = [(name, load_case(ROOT / folder / f"{name}.yaml"), 1) for folder, name in (
+        ("tests/data", "tiny_plane_shear"), ("tests/data", "long_plane_shear"),
+        ("tests/data", "tiny_annular"), ("benchmarks/cases", "steady_vertical_chute"),
+        ("benchmarks/cases", "steady_inclined_chute"))]
     for size, L in SIZES.items():
         case = copy.deepcopy(tiny)
         case["name"] = f"steady_{size}"
@@ -204,15 +209,19 @@ def main() -> None:
         wall = time.perf_counter() - start
         s = m["steady_state"]
         shear = loop_seconds(out / "log.shear.lammps")
+        phase = m["measured_phase"]
+        length = (f"strain {phase['strain']:.1f}" if "strain" in phase
+                  else f"time {phase['time']:.0f}")
         if s["steady"]:
             to_steady = wall - shear + shear * s["start_step"] / s["end_step"]
-            when = (f"steady from strain {s['start_strain']:.2f} (window {s['start_window']}/"
-                    f"{s['n_windows']}): {to_steady:6.1f} s to steady")
+            start = (f"strain {s['start_strain']:.2f}" if s.get("start_strain") is not None
+                     else f"time {s['start_time']:.1f}")
+            when = (f"steady from {start} (window {s['start_window']}/{s['n_windows']}): "
+                    f"{to_steady:6.1f} s to steady")
         else:
             when = f"not steady: {s['reason'][:80]}"
-        print(f"{name:17s} {m['n_grains']:6d} grains np {np_ranks} strain "
-              f"{m['measured_phase']['strain']:.1f}, run {wall:6.1f} s (shear loop {shear:6.1f} s)"
-              f": {when}", flush=True)
+        print(f"{name:21s} {m['n_grains']:6d} grains np {np_ranks} {length}, run {wall:6.1f} s "
+              f"(shear loop {shear:6.1f} s): {when}", flush=True)
 
 if __name__ == "__main__":
     main()
