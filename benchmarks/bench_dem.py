@@ -19,7 +19,7 @@ deck's extra cost over bare, (deck wall - bare wall) / bare loop time (the same 
 the frames' run 0, dumps, records and restarts remain), and the runner's post-processing of the
 frames (contact sums; legacy LAMMPS: also branch vectors and column names). Then the time to
 steady state (manifest steady_state block of real run_case runs, wheel LAMMPS, default
-preparation) of the tiny plane-shear and annulus test cases and two flowing chutes
+preparation) of the tiny plane-shear test cases, a tiny annulus and two flowing chutes
 (benchmarks/cases; 1 rank) and of the three sizes at V = 2 (``--steady-strain``,
 default 5, 10 frames per strain; 1e3 at 1 and 2 ranks, the larger at 2): the wall clock up to the
 detected start of steady flow (``--only-steady`` runs just these).
@@ -190,7 +190,8 @@ def main() -> None:
           "x start_step / end_step)")
     runs = [(name, load_case(ROOT / folder / f"{name}.yaml"), 1) for folder, name in (
         ("tests/data", "tiny_plane_shear"), ("tests/data", "long_plane_shear"),
-        ("tests/data", "tiny_annular"), ("benchmarks/cases", "steady_vertical_chute"),
+        ("benchmarks/cases", "steady_annular"),
+        ("benchmarks/cases", "steady_vertical_chute"),
         ("benchmarks/cases", "steady_inclined_chute"))]
     for size, L in SIZES.items():
         case = copy.deepcopy(tiny)
