@@ -2,7 +2,8 @@
 
     python benchmarks/bench_dem.py [--out benchmarks/out/dem] [--frame-strain 0.1] [--frames N]
                                    [--repeat 3] [--quick]
-                                   [--steady-strain 5] [--only-steady]
+                                   [--steady-strain 5] [--steady-sizes 1e3,4e3,1.6e4]
+                                   [--only-steady]
 
 For every engine found (the lammps[mpi] wheel's lmp, Debian's /usr/bin/lmp, LIGGGHTS) and
 about 1e3, 4e3 and 1.6e4 grains (H = 25, L = 40, 160, 640: the wider boxes split along x), it
@@ -18,10 +19,11 @@ and prints the engine's speed (bare run, LAMMPS 'Loop time': steps/s and atom-st
 deck's extra cost over bare, (deck wall - bare wall) / bare loop time (the same start-up cancels;
 the frames' run 0, dumps, records and restarts remain), and the runner's post-processing of the
 frames (contact sums; legacy LAMMPS: also branch vectors and column names). Then the time to
-steady state (manifest steady_state block of real run_case runs, wheel LAMMPS, default
+steady state (manifest steady_state block of real run_case runs, default
 preparation) of the tiny plane-shear test cases, a tiny annulus and two flowing chutes
 (benchmarks/cases; 1 rank) and of the three sizes at V = 2 (``--steady-strain``,
-default 5, 10 frames per strain; 1e3 at 1 and 2 ranks, the larger at 2): the wall clock up to the
+default 5, 10 frames per strain, ``--steady-sizes``; 1e3 in every engine at 1 rank and the
+wheel at 2, the larger in the wheel at 2): the wall clock up to the
 detected start of steady flow (``--only-steady`` runs just these).
 """
 
@@ -138,6 +140,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="1e3 grains only, no CI cases")
     parser.add_argument("--steady-strain", type=float, default=5.0,
                         help="strain of the time-to-steady-state runs per size (default 5)")
+    parser.add_argument("--steady-sizes", default=",".join(SIZES),
+                        help="sizes of the time-to-steady-state runs (default: all)")
     parser.add_argument("--only-steady", action="store_true",
                         help="only the time-to-steady-state runs")
     args = parser.parse_args()
@@ -185,28 +189,45 @@ def main() -> None:
                       f"{post:6.2f}", flush=True)
     if args.quick:
         return
-    print("\n# time to steady state (wheel LAMMPS, run_case: default preparation, then the "
+    print("\n# time to steady state (run_case: default preparation, then the "
           "steady-state test of the manifest; to steady = wall clock - shear loop + shear loop "
           "x start_step / end_step)")
-    runs = [(name, load_case(ROOT / folder / f"{name}.yaml"), 1) for folder, name in (
+    runs = [(name, load_case(ROOT / folder / f"{name}.yaml"), 1, "wheel") for folder, name in (
         ("tests/data", "tiny_plane_shear"), ("tests/data", "long_plane_shear"),
         ("benchmarks/cases", "steady_annular"),
         ("benchmarks/cases", "steady_vertical_chute"),
         ("benchmarks/cases", "steady_inclined_chute"))]
-    for size, L in SIZES.items():
+    sizes = args.steady_sizes.split(",")
+    unknown = sorted(set(sizes) - set(SIZES))
+    if unknown:
+        raise SystemExit(f"--steady-sizes {args.steady_sizes}: unknown {unknown}; "
+                         f"allowed {', '.join(SIZES)}")
+    for size in sizes:
         case = copy.deepcopy(tiny)
         case["name"] = f"steady_{size}"
-        case["domain"] = {"H": 25.0, "L": L}
+        case["domain"] = {"H": 25.0, "L": SIZES[size]}
         case["loading"]["wall_velocity"] = 2.0
         case["run"] = {"strain": args.steady_strain, "dumps": 10 * int(args.steady_strain),
                        "seed": 7, "transient_strain": 1.0}
-        runs += [(f"H 25 L {L:g}", case, np_ranks) for np_ranks in (1, 2)
-                 if np_ranks == 2 or size == "1e3"]
-    for name, case, np_ranks in runs:
-        out = args.out / "steady" / f"{case['name']}_np{np_ranks}"
+        name = f"H 25 L {SIZES[size]:g}"
+        if size == "1e3":  # every engine at 1 rank, the wheel at 2
+            runs += [(name, case, 1, label) for label in ("wheel", "debian", "liggghts")]
+        runs.append((name, case, 2, "wheel"))
+    for name, case, np_ranks, label in runs:
+        out = args.out / "steady" / f"{case['name']}_{label}_np{np_ranks}"
         shutil.rmtree(out, ignore_errors=True)
+        saved = os.environ.get("DEM_INPUTS_LMP")
+        if label == "debian":
+            os.environ["DEM_INPUTS_LMP"] = "/usr/bin/lmp"
         start = time.perf_counter()
-        m = run_case(case, out, np=np_ranks, say=lambda line: None)
+        try:
+            m = run_case(case, out, engine="liggghts" if label == "liggghts" else "lammps",
+                         np=np_ranks, say=lambda line: None)
+        finally:
+            if label == "debian":
+                os.environ.pop("DEM_INPUTS_LMP")
+                if saved is not None:
+                    os.environ["DEM_INPUTS_LMP"] = saved
         wall = time.perf_counter() - start
         s = m["steady_state"]
         shear = loop_seconds(out / "log.shear.lammps")
@@ -221,7 +242,8 @@ def main() -> None:
                     f"{to_steady:6.1f} s to steady")
         else:
             when = f"not steady: {s['reason'][:80]}"
-        print(f"{name:21s} {m['n_grains']:6d} grains np {np_ranks} {length}, run {wall:6.1f} s "
+        print(f"{name:21s} {label:8s} {m['n_grains']:6d} grains np {np_ranks} {length}, run "
+              f"{wall:6.1f} s "
               f"(shear loop {shear:6.1f} s): {when}", flush=True)
 
 if __name__ == "__main__":
