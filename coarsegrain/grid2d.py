@@ -136,7 +136,8 @@ class GridAccumulator:
         scale = 1.0 if dim == 2 else 1.0 / float(atoms.lengths[3 - self.ax_x - self.ax_y])
         sums *= scale
         self.sums.add(sums)
-        self.series.append(sums.sum(axis=(0, 1))[len(("n", "m", "vol")):])
+        # the frame's grid totals past n, m, vol (fixed by the grain count): momentum, K, contacts
+        self.series.append(sums.sum(axis=(0, 1))[3:])
 
     def _contacts(self, atoms, contacts, y_all, xbox):
         contacts.require(CONTACT_COLUMNS_REQUIRED)
