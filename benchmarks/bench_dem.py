@@ -38,6 +38,7 @@ import re
 import shutil
 import time
 from pathlib import Path
+from unittest.mock import patch
 
 from continuum.case import load_case
 from dem_inputs import render, run_case
@@ -216,18 +217,11 @@ def main() -> None:
     for name, case, np_ranks, label in runs:
         out = args.out / "steady" / f"{case['name']}_{label}_np{np_ranks}"
         shutil.rmtree(out, ignore_errors=True)
-        saved = os.environ.get("DEM_INPUTS_LMP")
-        if label == "debian":
-            os.environ["DEM_INPUTS_LMP"] = "/usr/bin/lmp"
+        debian = {"DEM_INPUTS_LMP": "/usr/bin/lmp"} if label == "debian" else {}
         start = time.perf_counter()
-        try:
+        with patch.dict(os.environ, debian):
             m = run_case(case, out, engine="liggghts" if label == "liggghts" else "lammps",
                          np=np_ranks, say=lambda line: None)
-        finally:
-            if label == "debian":
-                os.environ.pop("DEM_INPUTS_LMP")
-                if saved is not None:
-                    os.environ["DEM_INPUTS_LMP"] = saved
         wall = time.perf_counter() - start
         s = m["steady_state"]
         shear = loop_seconds(out / "log.shear.lammps")
@@ -243,8 +237,7 @@ def main() -> None:
         else:
             when = f"not steady: {s['reason'][:80]}"
         print(f"{name:21s} {label:8s} {m['n_grains']:6d} grains np {np_ranks} {length}, run "
-              f"{wall:6.1f} s "
-              f"(shear loop {shear:6.1f} s): {when}", flush=True)
+              f"{wall:6.1f} s (shear loop {shear:6.1f} s): {when}", flush=True)
 
 if __name__ == "__main__":
     main()

@@ -122,7 +122,7 @@ def test_cli_grid_npz_and_csv(tmp_path, capsys):
 
 
 def _frames(count, n=500):
-    """Independent synthetic frames (each its own grains) with their exact window inputs."""
+    """Independent synthetic frames, each with its own random grains (seeds 100, 101, ...)."""
     out = []
     for seed in range(count):
         x, y, m, vx, vy = grains(n, seed=100 + seed)
