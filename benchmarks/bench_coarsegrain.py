@@ -15,23 +15,29 @@ Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plu
 
 from __future__ import annotations
 
-import argparse
-import gzip
-import importlib
-import struct
-import sys
-import tempfile
-import time
-import warnings
-from pathlib import Path
+import os
 
-import numpy as np
+# one core: the goal is per core, and the end-of-window products use BLAS (set before numpy)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from coarsegrain.geometry import profile_geometry
-from coarsegrain.kernels import make_kernel
-from coarsegrain.profile import ProfileAccumulator
-from coarsegrain.readers import iter_dump, iter_run_frames
-from dem_inputs.dumps import write_binary_dump
+import argparse  # noqa: E402
+import gzip  # noqa: E402
+import importlib  # noqa: E402
+import struct  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from coarsegrain import readers  # noqa: E402
+from coarsegrain.geometry import profile_geometry  # noqa: E402
+from coarsegrain.kernels import make_kernel  # noqa: E402
+from coarsegrain.profile import ProfileAccumulator  # noqa: E402
+from dem_inputs.dumps import write_binary_dump  # noqa: E402
 
 COLS = "id type radius mass x y z vx vy vz omegax omegay omegaz vxx vyy vzz vxy vxz vyz".split()
 
@@ -82,14 +88,15 @@ def main():
     ap.add_argument("--only", default=None, help="time only the rows whose label contains this")
     args = ap.parse_args()
     geo, kern = profile_geometry("plane_shear"), make_kernel("gaussian", 1.0)
-    accs = {"": (ProfileAccumulator, geo, kern)}
+    accs = {"": (ProfileAccumulator, geo, kern, readers)}
     if args.before is not None:
         sys.path.insert(0, str(args.before.resolve().parent))
         old = importlib.import_module(f"{args.before.name}.profile")
         old_geo = importlib.import_module(f"{args.before.name}.geometry")
         old_kern = importlib.import_module(f"{args.before.name}.kernels")
+        old_readers = importlib.import_module(f"{args.before.name}.readers")
         accs = {" [before]": (old.ProfileAccumulator, old_geo.profile_geometry("plane_shear"),
-                              old_kern.make_kernel("gaussian", 1.0)),
+                              old_kern.make_kernel("gaussian", 1.0), old_readers),
                 " [after]": accs[""]}
     n, nf = args.grains, args.frames
     lx = np.sqrt(n / 0.8)
@@ -118,19 +125,21 @@ def main():
         atoms = sorted((d / "dumps").glob("atoms.*"), key=lambda p: int(p.name.split(".")[1]))
         contacts = sorted((d / "dumps").glob("contacts.*"),
                           key=lambda p: int(p.name.split(".")[1]))
-        def rate(label, frames_iter, cg):
-            """Best of ``--repeat`` passes (frames_iter: a function giving a fresh iterator);
-            with --before, coarse-graining rows are timed for both versions, interleaved.
-            Returns the seconds per frame (None for a row left out by --only)."""
+        def rate(label, frames_iter, cg, current_only=False):
+            """Best of ``--repeat`` passes (frames_iter(readers module): a fresh iterator);
+            with --before, every row (unless ``current_only``) is timed for both versions,
+            each with its own readers, interleaved. Returns the seconds per frame of the
+            current version (None for a row left out by --only)."""
             if args.only is not None and args.only not in label:
                 return None
             best = {}
+            versions = list(accs.items())[-1:] if current_only else accs.items()
             for _ in range(args.repeat):
-                for tag, (cls, geo_, kern_) in (accs.items() if cg else [("", (None,) * 3)]):
+                for tag, (cls, geo_, kern_, rd) in versions:
                     acc = cls(geo_, kern_, 2, grid_lo=0, grid_hi=h) if cg else None
                     t0 = time.perf_counter()
                     count = 0
-                    for a, c in frames_iter():
+                    for a, c in frames_iter(rd):
                         if cg:
                             acc.add(a, c)
                         count += 1
@@ -145,32 +154,48 @@ def main():
                       f"({dt * 1e3:6.2f} ms/frame)")
             return best[list(best)[-1]]
 
-        print(f"{n} grains, {nf} frames, ~{2 * n} contacts/frame, gaussian w = 1, H = {h:.1f}")
-        t_ra = rate("read text.gz atoms", lambda: ((a, None) for p in atoms for a in iter_dump(p)),
-                    False)
-        t_rc = rate("read text.gz atoms + contacts", lambda: iter_run_frames(atoms, contacts),
-                    False)
-        t_cg = rate("read + coarse-grain text.gz (+contacts)",
-                    lambda: iter_run_frames(atoms, contacts), True)
-        t_rb = rate("read binary atoms", lambda: ((a, None) for a in iter_dump(d / "atoms.bin")),
-                    False)
-        rate("read + coarse-grain binary (no contacts)",
-             lambda: ((a, None) for a in iter_dump(d / "atoms.bin")), True)
-        t_bc = rate("read binary atoms + text.gz contacts",
-                    lambda: iter_run_frames([d / "atoms.bin"], contacts), False)
-        t_bcg = rate("read + coarse-grain binary (+ text.gz contacts)",
-                     lambda: iter_run_frames([d / "atoms.bin"], contacts), True)
+        def in_memory(make):
+            """Frames read once per version by its own readers (their layout is part of the
+            version); each pass gets them with no columns gathered yet (Frame.gather: a copy
+            made for the coarse-graining, so part of its cost)."""
+            kept = {rd: list(make(rd)) for (_, _, _, rd) in accs.values()}
+
+            def frames_iter(rd):
+                for a, c in kept[rd]:
+                    for fr in (a, c):
+                        if fr is not None and hasattr(fr, "_gathered"):
+                            fr._gathered.clear()
+                    yield a, c
+            return frames_iter
+
+        def binary_atoms(rd):
+            return ((a, None) for a in rd.iter_dump(d / "atoms.bin"))
+
         bin_contacts = sorted((d / "bin").glob("contacts.*"),
                               key=lambda p: int(p.name.split(".")[1]))
+        print(f"{n} grains, {nf} frames, ~{2 * n} contacts/frame, gaussian w = 1, H = {h:.1f}")
+        t_ra = rate("read text.gz atoms",
+                    lambda rd: ((a, None) for p in atoms for a in rd.iter_dump(p)), False)
+        t_rc = rate("read text.gz atoms + contacts",
+                    lambda rd: rd.iter_run_frames(atoms, contacts), False)
+        t_cg = rate("read + coarse-grain text.gz (+contacts)",
+                    lambda rd: rd.iter_run_frames(atoms, contacts), True)
+        t_rb = rate("read binary atoms", binary_atoms, False)
+        rate("read + coarse-grain binary (no contacts)", binary_atoms, True)
+        t_bc = rate("read binary atoms + text.gz contacts",
+                    lambda rd: rd.iter_run_frames([d / "atoms.bin"], contacts), False)
+        t_bcg = rate("read + coarse-grain binary (+ text.gz contacts)",
+                     lambda rd: rd.iter_run_frames([d / "atoms.bin"], contacts), True)
         t_bb = rate("read binary atoms + binary contacts",
-                    lambda: iter_run_frames([d / "atoms.bin"], bin_contacts), False)
+                    lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), False)
         t_bbcg = rate("read + coarse-grain binary (+ binary contacts)",
-                      lambda: iter_run_frames([d / "atoms.bin"], bin_contacts), True)
-        frames = [a for a in iter_dump(d / "atoms.bin")]
-        rate("coarse-grain only (in memory, no contacts)", lambda: ((a, None) for a in frames),
-             True)
-        cframes = list(iter_run_frames(atoms, contacts))
-        t_c = rate("coarse-grain only (in memory, + contacts)", lambda: iter(cframes), True)
+                      lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), True)
+        if args.only is None or "in memory" in args.only or "coarse-grain only" in args.only:
+            rate("coarse-grain only (in memory, no contacts)", in_memory(binary_atoms), True)
+            t_c = rate("coarse-grain only (in memory, + contacts)", in_memory(
+                lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts)), True)
+        else:
+            t_c = None
         try:
             if args.only is not None and args.only not in "read text.gz atoms, MDAnalysis":
                 raise ImportError("left out by --only")
@@ -188,9 +213,11 @@ def main():
                                          topology_format="LAMMPSDUMP", additional_columns=True)
                         for ts in u.trajectory:
                             yield (ts.positions, ts.velocities, ts.data["radius"]), None
-            t_m = rate("read text.gz atoms, plain MDAnalysis loop", plain_mda, False)
+            t_m = rate("read text.gz atoms, plain MDAnalysis loop", lambda rd: plain_mda(), False,
+                       current_only=True)
             rate("read text.gz atoms, --reader mdanalysis",
-                 lambda: ((a, None) for p in atoms for a in iter_mda_dump(p)), False)
+                 lambda rd: ((a, None) for p in atoms for a in iter_mda_dump(p)), False,
+                 current_only=True)
             if t_m is not None and t_ra is not None:
                 print(f"fast reader / plain MDAnalysis loop: {t_m / t_ra:.1f}x faster")
         if None not in (t_ra, t_rc, t_cg, t_rb, t_bc, t_bcg, t_c):
@@ -198,7 +225,8 @@ def main():
                   f"{t_bcg / t_bc:.2f}; cg alone / read text.gz {t_c / t_rc:.2f}; "
                   f"text.gz atoms read / binary read {t_ra / t_rb:.0f}")
         if None not in (t_bb, t_bbcg):
-            print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}")
+            print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}; "
+                  f"coarse-graining beyond the read / read {(t_bbcg - t_bb) / t_bb:.2f}")
 
 
 if __name__ == "__main__":

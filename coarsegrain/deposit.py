@@ -255,142 +255,127 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
 
 
     @numba.njit(cache=True, nogil=True)
-    def _nb_block_layout(stored, partial, inv_frames, group, ngroups, inv_block, npt, g0, g1,
-                         panels, prefix):
-        """Window mean and group means of the stored block sums, written as column panels.
+    def _nb_group_columns(stored, partial, inv_frames, group, ngroups, inv_block, npt, g0, g1,
+                          xv, xg, xc, prefix):
+        """Window mean and group means of the stored block sums, as node-major columns.
 
-        Column (c, k) of a node is channel c of mean k: k = 1 + g the sum of the ``group``
-        stored blocks of group g / block_frames (sequential over the blocks, as numpy's
-        ``reshape(...).sum(axis=1)``), k = 0 the window mean (the group sums, the blocks after
-        the last whole group and the partial block) / frames, one pass over the stored block
-        sums in tiles of 32 nodes (one add per stored value). The columns c * nb + k
-        (nb = 1 + ngroups) of four ranges, point channels (c < npt), gradient channels g0 and
-        g1, CDF channels (c >= npt), are cut into panels of 8 (zero-padded per range):
-        panels[p, node, 0:8], p counted over the ranges in that order. prefix[n, j, k] = sum of
-        column (npt + j, k) over the nodes < n."""
+        Mean k of a node: k = 1 + g the sum of the ``group`` stored blocks of group g /
+        block_frames (sequential over the blocks, as numpy's ``reshape(...).sum(axis=1)``),
+        k = 0 the window mean (the group sums, the blocks after the last whole group and the
+        partial block) / frames; one pass over the stored block sums in tiles of 32 nodes.
+        Written as xv[node, k, c] (point channels c < npt), xg[node, k, 0 | 1] (the gradient
+        channels g0, g1) and xc[node, k, c - npt] (CDF channels c >= npt); prefix[n, k, j] is
+        the sum of xc[:n, k, j] (the CDF's constant tail below a band)."""
         nst, nodes, width = stored.shape
         nb = 1 + ngroups
-        p_grad0 = (npt * nb + 7) // 8
-        p_grad1 = p_grad0 + (nb + 7) // 8
-        p_cdf = p_grad1 + (nb + 7) // 8
         tile = 32
-        acc = np.empty((tile, nb, width))  # [:, 0]: the blocks after the last whole group
-        prefix[0] = 0.0
+        flat = stored.reshape(nst, nodes * width)
+        acc = np.empty((nb, tile * width))  # [0]: the blocks after the last whole group
+        ncdf = width - npt
+        for j in range(ncdf):
+            for k in range(nb):
+                prefix[0, k, j] = 0.0
         for n0 in range(0, nodes, tile):
             n1 = min(n0 + tile, nodes)
+            span = (n1 - n0) * width
+            base = n0 * width
             acc[:] = 0.0
             for s in range(nst):
                 g = min(s // group, ngroups) + 1
                 if g > ngroups:
                     g = 0
-                for n in range(n0, n1):
-                    for c in range(width):
-                        acc[n - n0, g, c] += stored[s, n, c]
-            for n in range(n0, n1):  # the window mean from the group sums: column 0
-                for c in range(width):
+                src = flat[s]
+                dst = acc[g]
+                for j in range(span):
+                    dst[j] += src[base + j]
+            for n in range(n0, n1):
+                o = (n - n0) * width
+                for c in range(width):  # the window mean from the group sums: mean 0
                     tot = 0.0
                     for k in range(1, nb):
-                        tot += acc[n - n0, k, c]
-                    acc[n - n0, 0, c] = tot + acc[n - n0, 0, c] + partial[n, c]
-            for c in range(width):
+                        tot += acc[k, o + c]
+                    acc[0, o + c] = tot + acc[0, o + c] + partial[n, c]
                 for k in range(nb):
-                    if c < npt:
-                        col = c * nb + k
-                        p0 = 0
-                    else:
-                        col = (c - npt) * nb + k
-                        p0 = p_cdf
-                    pp, t = p0 + col // 8, col % 8
-                    for n in range(n0, n1):
-                        if k == 0:
-                            v = acc[n - n0, 0, c] * inv_frames
-                        else:
-                            v = acc[n - n0, k, c] * inv_block
-                        panels[pp, n, t] = v
-                        if c == g0:
-                            panels[p_grad0 + k // 8, n, k % 8] = v
-                        if c == g1:
-                            panels[p_grad1 + k // 8, n, k % 8] = v
-                        if c >= npt:
-                            prefix[n + 1, c - npt, k] = prefix[n, c - npt, k] + v
-
-    @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_band_panels(panels, p0, p1, start, vals, out, ncols):
-        """out[i, 8 (p - p0) + t] = sum_j vals[i, j] panels[p, start[i] + j, t] (j ascending)
-        for the panels p0 .. p1 - 1 and the first ``ncols`` columns they hold."""
-        length = vals.shape[1]
-        for p in range(p0, p1):
-            base = 8 * (p - p0)
-            w = min(8, ncols - base)
-            pan = panels[p]
-            for i in range(start.shape[0]):
-                s0 = start[i]
-                a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
-                for j in range(length):
-                    kk = vals[i, j]
-                    r = pan[s0 + j]
-                    a0 += kk * r[0]
-                    a1 += kk * r[1]
-                    a2 += kk * r[2]
-                    a3 += kk * r[3]
-                    a4 += kk * r[4]
-                    a5 += kk * r[5]
-                    a6 += kk * r[6]
-                    a7 += kk * r[7]
-                o = out[i]
-                res = (a0, a1, a2, a3, a4, a5, a6, a7)
-                for t in range(w):
-                    o[base + t] = res[t]
-
-    @numba.njit(cache=True, nogil=True)
-    def _nb_band_products(panels, start, vv, vd, vc, npt, ncdf, nb, outv, outd, outc):
-        """Banded (bins x nodes) products of :func:`_nb_block_layout`'s panels: per bin i the
-        nodes start[i] .. start[i] + L - 1 with the kernel samples vv (point columns -> outv
-        (bins, npt nb)), vd (gradient columns -> outd (bins, 2 nb)), vc (CDF columns -> outc
-        (bins, ncdf nb)); eight accumulators per panel, nodes in ascending order (the order of
-        scipy's CSR products), single-threaded."""
-        p_grad0 = (npt * nb + 7) // 8
-        p_grad1 = p_grad0 + (nb + 7) // 8
-        p_cdf = p_grad1 + (nb + 7) // 8
-        _nb_band_panels(panels, 0, p_grad0, start, vv, outv, npt * nb)
-        _nb_band_panels(panels, p_grad0, p_grad1, start, vd, outd[:, :nb], nb)
-        _nb_band_panels(panels, p_grad1, p_cdf, start, vd, outd[:, nb:], nb)
-        if ncdf:
-            _nb_band_panels(panels, p_cdf, panels.shape[0], start, vc, outc, ncdf * nb)
+                    f = inv_frames if k == 0 else inv_block
+                    a = acc[k]
+                    for c in range(npt):
+                        xv[n, k, c] = a[o + c] * f
+                    for c in range(ncdf):
+                        x = a[o + npt + c] * f
+                        xc[n, k, c] = x
+                        prefix[n + 1, k, c] = prefix[n, k, c] + x
+                    xg[n, k, 0] = a[o + g0] * f
+                    xg[n, k, 1] = a[o + g1] * f
 
     @numba.njit(cache=True, nogil=True)
     def _nb_contact_rows(ids, id1, id2):
-        """(rows of id1 in ids, status): 0 ok, 1 unknown id, 2 a pair listed twice (an
-        open-addressing hash set of min(id) * size + max(id))."""
+        """(rows of id1 in ids, status): 0 ok, 1 unknown id, 2 a pair listed twice. Pairs are
+        bucketed by the row of their lower id (a counting sort, arrays of the atom count);
+        each bucket, a grain's few partners, is checked for a repeat."""
         n = id1.shape[0]
+        natoms = ids.shape[0]
         rows = np.empty(n, dtype=np.int64)
         size = 0
-        for i in range(ids.shape[0]):
+        for i in range(natoms):
             size = max(size, int(ids[i]) + 1)
         lut = np.full(size, -1, dtype=np.int64)
-        for i in range(ids.shape[0]):
+        for i in range(natoms):
             lut[int(ids[i])] = i
-        slots = 1
-        while slots < 2 * n:
-            slots *= 2
-        table = np.full(slots, -1, dtype=np.int64)
+        low = np.empty(n, dtype=np.int64)  # row of the lower id of each pair
+        start = np.zeros(natoms + 1, dtype=np.int64)
         for c in range(n):
             a = int(id1[c])
             b = int(id2[c])
             if a < 0 or a >= size or b < 0 or b >= size or lut[a] < 0 or lut[b] < 0:
                 return rows, 1
             rows[c] = lut[a]
-            key = min(a, b) * size + max(a, b)
-            h = ((key * 0x9E3779B1) >> 7) & (slots - 1)
-            while table[h] >= 0:
-                if table[h] == key:
-                    return rows, 2
-                h = (h + 1) & (slots - 1)
-            table[h] = key
+            low[c] = lut[min(a, b)]
+            start[low[c] + 1] += 1
+        for r in range(natoms):
+            start[r + 1] += start[r]
+        fill = start[:-1].copy()
+        partner = np.empty(n, dtype=np.int64)  # higher id of each pair, bucketed
+        for c in range(n):
+            partner[fill[low[c]]] = max(int(id1[c]), int(id2[c]))
+            fill[low[c]] += 1
+        for r in range(natoms):
+            s0, s1 = start[r], start[r + 1]
+            if s1 - s0 > 32:
+                bucket = np.sort(partner[s0:s1])
+                for j in range(1, s1 - s0):
+                    if bucket[j] == bucket[j - 1]:
+                        return rows, 2
+                continue
+            for j in range(s0 + 1, s1):
+                for i in range(s0, j):
+                    if partner[i] == partner[j]:
+                        return rows, 2
         return rows, 0
 
 
 # ------------------------------------------------------------------------------------- API
+if HAVE_NUMBA:  # pragma: no cover
+    @numba.njit(cache=True, nogil=True)
+    def _nb_gather_columns(table, idx, out):
+        for i in range(table.shape[0]):
+            row = table[i]
+            for j in range(idx.shape[0]):
+                out[j, i] = row[idx[j]]
+
+
+def gather_columns(table: np.ndarray, idx) -> np.ndarray:
+    """(len(idx), rows) float64: the columns ``idx`` of a (rows, columns) table, each
+    contiguous, in one pass over the rows (numba; numpy takes a copy per column)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    out = np.empty((len(idx), table.shape[0]))
+    if HAVE_NUMBA and table.dtype == np.float64:
+        _nb_gather_columns(table, idx, out)
+    else:
+        for j, i in enumerate(idx):
+            out[j] = table[:, i]
+    return out
+
+
 def _f64(a):
     return np.ascontiguousarray(a, dtype=np.float64)
 
@@ -459,7 +444,7 @@ def contact_rows(ids, id1, id2, backend=None):
     """(atom rows of the grains ``id1``, status): status 0 ok, 1 a contact names an id that is
     not in ``ids``, 2 a pair (in either order) is listed twice."""
     if _use_numba(backend) and len(id1):
-        return _nb_contact_rows(_f64(ids), _f64(id1), _f64(id2))
+        return _nb_contact_rows(_f64_view(ids), _f64_view(id1), _f64_view(id2))
     ids = np.asarray(ids).astype(np.int64)
     id1 = np.asarray(id1).astype(np.int64)
     id2 = np.asarray(id2).astype(np.int64)
@@ -506,36 +491,19 @@ def scatter_grains_cartesian(out, col_grains, col_virial, origin, spacing, scale
     return sums
 
 
-def _npanels(npt, ncdf, nb):
-    return (npt * nb + 7) // 8 + 2 * ((nb + 7) // 8) + (ncdf * nb + 7) // 8
-
-
-def block_layout(stored, partial, frames, group, ngroups, block_frames, npt, grad):
-    """Numba only: (panels, prefix) of the window mean and of the means of ``ngroups`` groups of
-    ``group`` consecutive stored blocks (``block_frames`` frames each), from the stored block
-    sums (blocks, nodes, channels) and the partial block (nodes, channels): the column panels
-    of :func:`_nb_block_layout` and prefix (nodes + 1, channels - npt, 1 + ngroups), the
-    running sums along the nodes of the CDF channels npt ..."""
+def group_columns(stored, partial, frames, group, ngroups, block_frames, npt, grad):
+    """Numba only: (point (nodes, 1 + ngroups, npt), gradient (nodes, 1 + ngroups, 2),
+    CDF (nodes, 1 + ngroups, channels - npt)) of the window mean (k = 0) and of the means of
+    ``ngroups`` groups of ``group`` consecutive stored blocks (``block_frames`` frames each),
+    from the stored block sums (blocks, nodes, channels) and the partial block (nodes,
+    channels); and prefix (nodes + 1, 1 + ngroups, channels - npt), the running sums of the
+    CDF columns along the nodes; see :func:`_nb_group_columns`."""
     stored = np.ascontiguousarray(stored, dtype=np.float64)
     nst, nodes, width = stored.shape
     nb = 1 + ngroups
-    panels = np.empty((_npanels(npt, width - npt, nb), nodes, 8))
-    prefix = np.empty((nodes + 1, width - npt, nb))
-    _nb_block_layout(stored, _f64(partial), 1.0 / frames, int(group), int(ngroups),
-                     1.0 / block_frames, int(npt), int(grad[0]), int(grad[1]), panels, prefix)
-    return panels, prefix
-
-
-def band_products(panels, start, vv, vd, vc, npt, ncdf, nb):
-    """Numba only: (point (bins, npt, nb), gradient (bins, 2, nb), CDF (bins, ncdf, nb))
-    banded products of :func:`block_layout`'s panels with the kernel samples ``vv``, ``vd``,
-    ``vc`` (bins, L) on the nodes start[i] .. start[i] + L - 1 (``vc`` unused without CDF
-    channels)."""
-    nbins = len(start)
-    outv = np.empty((nbins, npt * nb))
-    outd = np.empty((nbins, 2 * nb))
-    outc = np.empty((nbins, ncdf * nb))
-    _nb_band_products(panels, np.ascontiguousarray(start, dtype=np.int64), _f64(vv), _f64(vd),
-                      _f64(vc), int(npt), int(ncdf), int(nb), outv, outd, outc)
-    return (outv.reshape(nbins, npt, nb), outd.reshape(nbins, 2, nb),
-            outc.reshape(nbins, ncdf, nb))
+    xv, xg = np.empty((nodes, nb, npt)), np.empty((nodes, nb, 2))
+    xc, prefix = np.empty((nodes, nb, width - npt)), np.empty((nodes + 1, nb, width - npt))
+    _nb_group_columns(stored, _f64(partial), 1.0 / frames, int(group), int(ngroups),
+                      1.0 / block_frames, int(npt), int(grad[0]), int(grad[1]), xv, xg, xc,
+                      prefix)
+    return xv, xg, xc, prefix

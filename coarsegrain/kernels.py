@@ -15,9 +15,11 @@ Heaviside (the shared contracts' meaning of ``--width``). A new kernel is a new 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
+from scipy.integrate import quad
 from scipy.special import ndtr
 
 
@@ -104,20 +106,50 @@ class Gaussian(Kernel):
         u = np.clip(np.asarray(u, dtype=float) / self.width, -self.cut_sigmas, self.cut_sigmas)
         return (ndtr(u) - ndtr(-self.cut_sigmas)) / self._norm
 
+    def _smooth(self, u):
+        """The uncut Gaussian, normalised for the cut."""
+        w = self.width
+        return np.exp(-0.5 * (u / w) ** 2) / (math.sqrt(2 * math.pi) * w * self._norm)
+
+    def node_value(self, u, spacing: float):
+        """The smooth Gaussian times the window |u| < 3w averaged over a node's hat, B(u), over
+        its integral: the steps at |u| = 3w are read through the hat (as the Heaviside's), not
+        sampled point-wise. Sampled, a node within roundoff of the cut would count whole or
+        not at all, a jump of psi(3w) h in a bin (2e-4 of the density at h = w/20) between
+        bins that lie at the same place relative to the nodes. The integral, 1 - O(psi'(3w)
+        h^2) before the division, keeps the mass exact."""
+        u = np.asarray(u, dtype=float)
+        c = self.cutoff
+        box = _hat_cdf(u + c, spacing) - _hat_cdf(u - c, spacing)
+        return self._smooth(u) * box / _hat_window_mass(self.cut_sigmas, spacing / self.width)
+
     @property
     def jump(self) -> float:
         """psi just inside the cut, psi(3w-): the step the cut kernel makes at |u| = 3w."""
         return float(self.value(self.cutoff))
 
     def gradient(self, u, spacing: float):
-        """dpsi/du of the CUT kernel: the smooth part plus the two delta functions of its steps,
-        +jump delta(u + 3w) - jump delta(u - 3w), read through the linear sub-grid deposits
-        (hat functions). Without them gradients of smooth fields read 6 psi(3w) w ~ 2.7 % low."""
+        """d/du of :meth:`node_value`: the smooth part inside the window plus the two steps of
+        the cut, psi(3w) (delta(u + 3w) - delta(u - 3w)), read through the node's hat. Without
+        the steps gradients of smooth fields would read 6 psi(3w) w ~ 2.7 % low."""
         u = np.asarray(u, dtype=float)
+        c, w = self.cutoff, self.width
+        box = _hat_cdf(u + c, spacing) - _hat_cdf(u - c, spacing)
+        edges = _hat(u + c, spacing) - _hat(u - c, spacing)
+        return (self._smooth(u) * (-u / w**2 * box + edges)
+                / _hat_window_mass(self.cut_sigmas, spacing / self.width))
 
-        def hat(p):
-            return np.maximum(0.0, 1.0 - np.abs(p) / spacing) / spacing
-        return self.derivative(u) + self.jump * (hat(u + self.cutoff) - hat(u - self.cutoff))
+
+@functools.lru_cache(maxsize=64)
+def _hat_window_mass(cut_sigmas: float, ratio: float) -> float:
+    """Integral over u of the Gaussian (unit width, normalised for the cut at ``cut_sigmas``)
+    times the window |u| < cut_sigmas averaged over a hat of half-width ``ratio``: the integral
+    over t in [-1, 1] of (1 - |t|) (Phi(c - t r) - Phi(-c - t r)) / (Phi(c) - Phi(-c))."""
+    c, r = cut_sigmas, ratio
+    norm = float(ndtr(c) - ndtr(-c))
+    val, _ = quad(lambda t: (1 - abs(t)) * (ndtr(c - t * r) - ndtr(-c - t * r)), -1.0, 1.0,
+                  points=[0.0], epsabs=1e-15, epsrel=1e-13)
+    return val / norm
 
 
 class Lucy(Kernel):
@@ -172,21 +204,25 @@ class Heaviside(Kernel):
         convolved with the hat, (T(u + w) - T(u - w)) / (2w) with T the hat's CDF. Point sampling
         would count the nodes at |u| = w in or out whole and bias bins by up to h/w."""
         u = np.asarray(u, dtype=float)
-        h = spacing
-
-        def hat_cdf(x):
-            x = np.clip(x / h, -1.0, 1.0)
-            return np.where(x < 0, 0.5 * (1 + x) ** 2, 1 - 0.5 * (1 - x) ** 2)
-        return (hat_cdf(u + self.width) - hat_cdf(u - self.width)) / (2 * self.width)
+        return (_hat_cdf(u + self.width, spacing) - _hat_cdf(u - self.width, spacing)) / (
+            2 * self.width)
 
     def gradient(self, u, spacing):
         """Gradient of a bin count: (density at y + w - density at y - w) / (2w), where the density
         of node deposits is read by linear interpolation (the bin-edge finite difference)."""
         u = np.asarray(u, dtype=float)
+        return (_hat(u + self.width, spacing) - _hat(u - self.width, spacing)) / (2 * self.width)
 
-        def hat(p):
-            return np.maximum(0.0, 1.0 - np.abs(p) / spacing) / spacing
-        return (hat(u + self.width) - hat(u - self.width)) / (2 * self.width)
+
+def _hat(x, spacing: float):
+    """A node's hat function (half-width ``spacing``, unit area) at x."""
+    return np.maximum(0.0, 1.0 - np.abs(np.asarray(x, dtype=float)) / spacing) / spacing
+
+
+def _hat_cdf(x, spacing: float):
+    """Integral from -inf to x of a node's hat function (half-width ``spacing``, unit area)."""
+    x = np.clip(np.asarray(x, dtype=float) / spacing, -1.0, 1.0)
+    return np.where(x < 0, 0.5 * (1 + x) ** 2, 1 - 0.5 * (1 - x) ** 2)
 
 
 KERNELS: dict[str, type[Kernel]] = {k.name: k for k in (Gaussian, Lucy, Heaviside)}

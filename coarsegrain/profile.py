@@ -10,12 +10,13 @@ Fields (docs/coarsegrain.md has the definitions, units and sign conventions):
 * gradients d rho/dy and d j_a/dy from the kernel derivative (never finite differences).
 
 Speed: every field is linear in its deposits. Each frame deposits its weights onto a fine sub-grid
-(spacing h = width/40) by linear interpolation, straight into its time block's sums (deposit.py:
-compiled numba loops, fused per frame for box coordinates; else a sparse product, O(N)); the block
-sums of deposits are turned into bin values only at the end, by one product of all blocks at once
-with banded matrices holding the kernel sampled at (bin - node) distances (the CDF's constant tail
-below the band is a prefix sum); with numba, one compiled pass groups the stored blocks into
-column panels and compiled loops do the banded products (numpy: scipy CSR products).
+(spacing h = width / SUBGRID_PER_WIDTH) by linear interpolation, straight into its time block's
+sums (deposit.py: compiled numba loops, fused per frame for box coordinates; else a sparse
+product, O(N)); the block sums of deposits are turned into bin values only at the end, by one
+product of all blocks at once with banded matrices holding the kernel sampled at (bin - node)
+distances (the CDF's constant tail below the band is a running sum); with numba, one compiled
+pass lays the stored blocks out node-major and BLAS multiplies dense tiles of the bands
+(bands.py; numpy: scipy CSR products).
 The interpolation error is O(h^2 psi'') (tests/test_coarsegrain.py
 checks it against the exact kernel sum). Contact segments go through the kernel's CDF: a segment
 from y2 to y1 with weight q = f_a d_b / (y1 - y2) is a deposit +q at y2 and -q at y1 convolved with
@@ -31,10 +32,10 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
 
 from . import deposit
 from .averaging import standard_error
+from .bands import BandTiles, band_csr, band_offsets
 from .cartesian import CartesianFrame
 from .deposit import (
     contact_rows,
@@ -54,7 +55,9 @@ from .readers import (
 )
 from .streams import FrameBlocks, FrameSeries
 
-SUBGRID_PER_WIDTH = 40
+# sub-grid nodes per kernel width: its error is <= 0.01 standard errors of the fields on the
+# benchmark's plane shear (benchmarks/subgrid_error.py, docs/coarsegrain.md "Numerics")
+SUBGRID_PER_WIDTH = 20
 
 
 @dataclass
@@ -86,38 +89,6 @@ class SubGrid:
         # (particles x channels) weights is the scatter-add (the numpy route of deposit.py)
         deposit._np_scatter(out, 0, self.origin, 1.0 / self.spacing, pos, weights, 1.0, clip)
         return out
-
-
-def band_values(fn, bins: np.ndarray, grid: SubGrid, half: float):
-    """(vals (bins, L), start (bins,)): fn(bin - node) on the L nodes start[i] .. start[i] + L - 1
-    around each bin, which hold every node within ``half`` of it (nodes below the band have
-    bin - node > half)."""
-    start, u = _band_offsets(bins, grid, half)
-    return fn(u), start
-
-
-def _band_offsets(bins, grid: SubGrid, half: float):
-    h = grid.spacing
-    length = int(math.ceil(2 * half / h)) + 3
-    length = min(length, grid.size)
-    start = np.floor((bins - half - grid.origin) / h).astype(np.int64) - 1
-    start = np.clip(start, 0, grid.size - length)
-    idx = start[:, None] + np.arange(length)[None, :]
-    return start, bins[:, None] - (grid.origin + h * idx)
-
-
-def _band_csr(vals: np.ndarray, start: np.ndarray, size: int):
-    nb, length = vals.shape
-    idx = start[:, None] + np.arange(length)[None, :]
-    return sparse.csr_matrix((vals.ravel(), idx.ravel(), np.arange(0, nb * length + 1, length)),
-                             shape=(nb, size))
-
-
-def band_matrix(fn, bins: np.ndarray, grid: SubGrid, half: float):
-    """CSR (bins x nodes) of fn(bin - node) on the nodes within ``half`` of each bin, and the
-    index of each bin's first node in the band (nodes below it have bin - node > half)."""
-    vals, start = band_values(fn, bins, grid, half)
-    return _band_csr(vals, start, grid.size), start
 
 
 def exact_point_sum(kernel: Kernel, bins, pos, weights, derivative=False):
@@ -229,6 +200,11 @@ class ProfileAccumulator:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: contact frames for some "
                             "atom frames only")
         lay, grid = self.layout, self.grid
+        axes = "xyz"[:dim]
+        atoms.gather(["id", "type", "radius", "mass", *axes, *("v" + a for a in axes), spin_col,
+                      *(VIRIAL_COLUMNS if has_virial else ())])
+        if contacts is not None:
+            contacts.gather(["id1", "id2", *("d" + a for a in axes), *("f" + a for a in axes)])
         fr = co.frame(atoms, dim)
         typ = atoms.col("type")
         radius = atoms.col("radius")
@@ -401,17 +377,18 @@ class ProfileAccumulator:
         return mean, err, info
 
     def _bands(self, bins: np.ndarray):
-        """Kernel samples (value, gradient, CDF) on every bin's band of nodes and the band
-        starts; cached on the accumulator for repeated calls with the same bins."""
+        """(kernel samples [value, gradient, (CDF)] on every bin's band of nodes, band starts,
+        their dense tiles): cached on the accumulator for repeated calls with the same bins."""
         key = bins.tobytes()
         if self._band_cache is not None and self._band_cache[0] == key:
             return self._band_cache[1]
         kern, grid = self.kernel, self.grid
-        start, u = _band_offsets(bins, grid, kern.cutoff + 2 * grid.spacing)
+        start, u = band_offsets(bins, grid.origin, grid.spacing, grid.size,
+                                kern.cutoff + 2 * grid.spacing)
         vals = [kern.node_value(u, grid.spacing), kern.gradient(u, grid.spacing)]
         if self.layout.cdf:
             vals.append(kern.cdf(u))
-        bands = (vals, start)
+        bands = (vals, start, BandTiles(vals, start) if deposit.HAVE_NUMBA else None)
         self._band_cache = (key, bands)
         return bands
 
@@ -420,24 +397,27 @@ class ProfileAccumulator:
         mean (row 0) and of the means of consecutive complete blocks of ``length`` frames (a
         trailing partial block is left out), banded products for all of them at once."""
         lay, grid, sums = self.layout, self.grid, self.sums
-        vals_, start = self._bands(bins)
+        vals_, start, tiles = self._bands(bins)
         npt, ncdf, nbins = len(lay.point), len(lay.cdf), len(bins)
         group = max(1, math.ceil(length / sums.block_len))
-        if deposit.HAVE_NUMBA:  # the block layout and the banded products in compiled loops
+        if deposit.HAVE_NUMBA:  # node-major columns in one compiled pass, BLAS on dense tiles
             stored = sums.blocks
             ngroups = len(stored) // group
-            # column panels of (nodes, channels, 1 + blocks), straight from the block sums
-            panels, prefix = deposit.block_layout(stored, sums.target((grid.size, lay.width)),
-                                                  sums.frames, group, ngroups,
-                                                  group * sums.block_len, npt, lay.grad)
-            vals, grads, cdfv = deposit.band_products(panels, start, vals_[0], vals_[1],
-                                                      vals_[2] if ncdf else vals_[0], npt,
-                                                      ncdf, 1 + ngroups)
+            nblk = 1 + ngroups
+            xv, xg, xc, prefix = deposit.group_columns(stored, sums.target((grid.size, lay.width)),
+                                               sums.frames, group, ngroups,
+                                               group * sums.block_len, npt, lay.grad)
+
+            def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins)
+                prod = tiles.apply(which, x.reshape(grid.size, -1))
+                return np.ascontiguousarray(prod.reshape(nbins, nblk, -1).transpose(2, 1, 0))
+
+            vals, grads = apply(0, xv), apply(1, xg)
             if ncdf:
-                cdfv += prefix[start]
-            # (channels, 1 + blocks, bins)
-            vals, grads, cdfv = (np.ascontiguousarray(x.transpose(1, 2, 0))
-                                 for x in (vals, grads, cdfv))
+                cdfv = apply(2, xc)
+                cdfv += prefix[start].transpose(2, 1, 0)  # the CDF's constant tail below a band
+            else:
+                cdfv = np.zeros((0, nblk, nbins))
         else:  # numpy: (1 + blocks, nodes, ch) -> (nodes, 1 + blocks, ch), sparse products
             deps = np.concatenate([sums.mean()[None], sums.block_means(length)])
             ngroups = len(deps) - 1
@@ -446,7 +426,7 @@ class ProfileAccumulator:
 
             def apply(v, cols):
                 sub = x[:, :, cols].reshape(size, -1)
-                prod = np.asarray(_band_csr(v, start, size) @ sub)
+                prod = np.asarray(band_csr(v, start, size) @ sub)
                 return prod.reshape(nbins, nblk, -1)
 
             vals = apply(vals_[0], slice(0, npt))

@@ -12,15 +12,18 @@ from __future__ import annotations
 
 import gzip
 import io
+import os
 import re
 import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from .deposit import gather_columns
 
 ATOM_COLUMNS_REQUIRED = ("id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz")
 VIRIAL_COLUMNS = ("vxx", "vyy", "vzz", "vxy", "vxz", "vyz")
@@ -28,6 +31,7 @@ CONTACT_COLUMNS_REQUIRED = ("id1", "id2", "dx", "dy", "dz", "fx", "fy", "fz")
 
 # LAMMPS binary dumps, default build (-DLAMMPS_SMALLBIG): bigint = int64, int = int32
 _BOUNDARY_CHARS = "pfsm"
+_BINARY_HEAD = struct.Struct("<iiqqi6i6di")  # a frame's fixed header after the magic string
 
 
 class DumpError(ValueError):
@@ -45,16 +49,35 @@ class Frame:
     columns: list[str]
     data: np.ndarray  # (rows, len(columns)) float64
     source: str
+    # contiguous copies of some columns (:meth:`gather`); ``data`` must not change after it
+    _gathered: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __len__(self) -> int:
         return self.data.shape[0]
 
     def col(self, name: str) -> np.ndarray:
+        got = self._gathered.get(name)
+        if got is not None:
+            return got
         try:
             return self.data[:, self.columns.index(name)]
         except ValueError:
             raise DumpError(f"{self.source}: frame step {self.step}: no column '{name}' "
                             f"(columns: {' '.join(self.columns)})") from None
+
+    def gather(self, names: Iterable[str]) -> None:
+        """Make :meth:`col` return contiguous copies of the ``names`` present, copied in one
+        pass over the rows. A binary frame's table is the file's rows x columns, so a column
+        is strided: every pass over one column reads the whole table. Fields call this for
+        the columns they read several times."""
+        if self.data.flags.f_contiguous:
+            return
+        idx = [self.columns.index(n) for n in names if n in self.columns
+               and n not in self._gathered]
+        if idx:
+            cols = gather_columns(self.data, idx)
+            for j, i in enumerate(idx):
+                self._gathered[self.columns[i]] = cols[j]
 
     def has(self, *names: str) -> bool:
         return all(n in self.columns for n in names)
@@ -268,10 +291,13 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
     ``dump local`` writes no binary) gives frames of kind "local", any other one "atoms".
     """
     path = Path(path)
-    try:
-        raw = memoryview(path.read_bytes())
+    try:  # one copy, into a writable buffer: a frame's table is a view of it (single chunk)
+        with open(path, "rb") as f:
+            buf = bytearray(os.fstat(f.fileno()).st_size)
+            got = f.readinto(buf)
     except OSError as e:
         raise DumpError(f"{path}: cannot open: {e.strerror}") from None
+    raw = memoryview(buf)[:got]
     pos = 0
     step: int | None = None
     names: list[str] | None = None
@@ -304,16 +330,20 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
         if not magic.startswith("DUMP"):
             raise DumpError(f"{path}: not a LAMMPS binary dump (magic {magic!r})")
         kind = "local" if magic == "DUMPLOCAL" else "atoms"
-        endian, revision = take("<ii")
+        # endian, revision, step, natoms, triclinic, 6 boundary codes, 6 box bounds, size_one
+        if pos + _BINARY_HEAD.size > len(raw):
+            if pos + 16 <= len(raw):  # the step is known
+                step = struct.unpack_from("<q", raw, pos + 8)[0]
+            take("<" + "x" * _BINARY_HEAD.size)  # raises, naming the frame where known
+        head = _BINARY_HEAD.unpack_from(raw, pos)
+        pos += _BINARY_HEAD.size
+        endian, revision, step, natoms, triclinic = head[:5]
+        bounds, size_one = head[5:11], head[17]
         if endian != 1:
             raise DumpError(f"{path}: binary dump written with another byte order")
-        step = take("<q")
-        natoms, triclinic = take("<qi")
-        bounds = take("<6i")
-        box = np.array(take("<6d"), dtype=float).reshape(3, 2)
+        box = np.array(head[11:17], dtype=float).reshape(3, 2)
         if triclinic:
             raise DumpError(f"{path}: frame step {step}: triclinic boxes are not supported")
-        size_one = take("<i")
         columns: list[str] = []
         if revision > 1:
             ulen = take("<i")
@@ -334,7 +364,8 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
             if n:
                 chunks.append(np.frombuffer(raw, dtype="<f8", count=n, offset=pos))
             pos += 8 * n
-        values = np.concatenate(chunks) if chunks else np.empty(0)
+        values = (chunks[0] if len(chunks) == 1 else np.concatenate(chunks) if chunks
+                  else np.empty(0))
         if values.size != natoms * size_one:
             raise DumpError(f"{path}: frame step {step}: {values.size} values for {natoms} atoms "
                             f"x {size_one} columns")
@@ -343,7 +374,7 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
         if keep is not None and not keep(step):
             data = np.empty((0, size_one))
         else:
-            data = np.asfortranarray(values.reshape(natoms, size_one))
+            data = values.reshape(natoms, size_one)  # rows x columns, in place
         if names is None:
             names = _binary_names(path, columns)
         yield Frame(step, kind, box, boundary, names, data, str(path))

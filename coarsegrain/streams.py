@@ -3,8 +3,8 @@
 * :class:`FrameBlocks` keeps the block rule of :class:`.averaging.BlockSums` (blocks of
   ``block_len`` frames; at ``2 * max_blocks`` blocks neighbours merge and ``block_len`` doubles)
   but each frame is deposited straight into the current block's running sum (``target`` then
-  ``commit``): one persistent work array, which stays in the CPU caches, copied into the slab of
-  complete blocks (one preallocated allocation) when its block is complete; no per-frame array.
+  ``commit``), a row of the slab of blocks (one preallocated allocation), zeroed just before its
+  block's first frame (which brings it into the CPU caches); no per-frame array, no copies.
 * :class:`FrameSeries` holds the small per-frame scalars for the autocorrelation time. Up to
   ``cap`` rows it is the plain series (identical results); beyond, neighbouring rows are averaged
   pairwise (stride doubles), so memory stays flat in the number of frames. tau_int is then the
@@ -28,7 +28,6 @@ class FrameBlocks:
         self.block_len = 1
         self.frames = 0
         self._slab: np.ndarray | None = None  # (2 max_blocks, ...): the complete blocks
-        self._work: np.ndarray | None = None  # the current block's running sum
         self._nblocks = 0
         self._current_n = 0
 
@@ -39,24 +38,22 @@ class FrameBlocks:
     def target(self, shape) -> np.ndarray:
         """The array the next frame adds its deposits to (the current block's running sum).
 
-        Always the same array, so it stays in the CPU caches: the deposits land at random nodes,
-        and a fresh slab row per frame (blocks of one frame) made every one of them a cache miss
-        (~0.2 ms per frame and deposit loop at 3408 x 21 nodes x channels). A complete block is
-        copied into the slab in one sequential pass (commit)."""
+        It is the slab row of the current block itself, zeroed just before its first frame:
+        the zeroing brings it into the CPU caches, so the deposits, which land at random nodes,
+        hit the cache (an untouched fresh row per frame made every one of them a miss, ~0.2 ms
+        per frame and deposit loop at 3408 x 21 nodes x channels), and a complete block needs no
+        copy (commit only counts)."""
         if self._slab is None:
-            # one allocation for all blocks: pages are touched as blocks fill (huge pages where
-            # the system gives them), far cheaper than a fresh array per frame
-            self._slab = np.zeros((2 * self.max_blocks,) + tuple(shape))
-            self._work = np.zeros(tuple(shape))
-        return self._work
+            # one allocation for all blocks (huge pages where the system gives them)
+            self._slab = np.empty((2 * self.max_blocks,) + tuple(shape))
+            self._slab[0].fill(0.0)
+        return self._slab[self._nblocks]
 
     def commit(self) -> None:
         """One frame has been added to ``target()``."""
         self.frames += 1
         self._current_n += 1
         if self._current_n == self.block_len:
-            np.copyto(self._slab[self._nblocks], self._work)
-            self._work.fill(0.0)
             self._nblocks += 1
             self._current_n = 0
             if self._nblocks == 2 * self.max_blocks:
@@ -65,10 +62,11 @@ class FrameBlocks:
                     np.add(s[2 * j], s[2 * j + 1], out=s[j])
                 self._nblocks = self.max_blocks
                 self.block_len *= 2
+            self._slab[self._nblocks].fill(0.0)  # the next block's running sum
 
     @property
     def total(self) -> np.ndarray:
-        return self._slab[: self._nblocks].sum(axis=0) + self._work  # + the current block
+        return self._slab[: self._nblocks + 1].sum(axis=0)  # + the current block
 
     def mean(self) -> np.ndarray:
         return self.total / self.frames

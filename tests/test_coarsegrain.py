@@ -108,8 +108,9 @@ def test_density_velocity_shear_rate_equal_exact_kernel_sums(name, width):
     djx = exact_point_sum(k, bins, y, m * vx, derivative=True) / lx
     v = jx / rho
     gd = np.abs((djx - v * drho) / rho)
-    # sub-grid interpolation error: O((h/w)^2) ~ 1e-4 for Lucy; for the Gaussian the jump of the
-    # 3w cut (1.1 % of the peak) adds a zero-mean O(sqrt(h/w)) part, 3e-4 at h = w/40
+    # sub-grid interpolation error: O((h/w)^2), 3.4e-4 for Lucy at h = w/20; the Gaussian's cut
+    # at 3w (1.1 % of the peak) is read through the node hats, not point-sampled as in the
+    # exact sum here: 1.3e-4
     tol = 5e-4
     assert np.allclose(mean["rho"], rho, rtol=tol)
     assert np.allclose(mean["v"], v, rtol=tol)
@@ -129,7 +130,7 @@ def test_linear_shear_gives_exact_rate(name, width):
     give gamma_dot = a and v = a y exactly (up to the lattice). The cut Gaussian gets this only
     with the delta terms of its steps at 3w in its gradient (without them: 2.7 % low)."""
     a = 0.37
-    # lattice spacing a divisor of every sub-grid spacing w/40 used here: uniform node deposits
+    # lattice spacing a divisor of every sub-grid spacing w/20 used here: uniform node deposits
     # (the Heaviside gradient reads single nodes, so an aliased lattice would bias it)
     y = np.arange(0.0, 30.0, 0.0025) + 0.00125
     k = make_kernel(name, width)
@@ -163,9 +164,45 @@ def test_vorticity_of_linear_shear_and_spin_equal_exact_kernel_sums(name, width)
     mean, _, _ = profile_of([(frame, None)], k, bins)
     exact = (exact_point_sum(k, bins, yr, m * r**2 * omega)
              / exact_point_sum(k, bins, yr, m * r**2))
-    # (Heaviside: a grain within h = w/40 of a box edge counts in part, by design: 1e-2)
+    # (Heaviside: a grain within h = w/20 of a box edge counts in part, by design: 1e-2)
     tol = 1e-2 if name == "heaviside" else 5e-4
     assert np.allclose(mean["spin"], exact, rtol=tol, atol=tol * np.abs(exact).max())
+
+
+@pytest.mark.parametrize("name", ["gaussian", "lucy"])
+def test_subgrid_error_is_small_against_standard_errors(monkeypatch, name):
+    """The default sub-grid (h = w/SUBGRID_PER_WIDTH) against a 4x finer one, on 30 frames of a
+    linear shear of 2000 random grains with random contacts: every field within 0.05 standard
+    errors, except the cut Gaussian's gamma_dot (its steps at 3w are read through hats of width
+    h: an h-dependent noise), whose rms z-score against the exact rate must match the finer
+    grid's to 5 % (benchmarks/subgrid_error.py has the full-size numbers)."""
+    import coarsegrain.profile as prof
+
+    rng = np.random.default_rng(21)
+    n, lx, h = 2000, 25.0, 40.0
+    frames = []
+    for s in range(30):
+        y = rng.uniform(0.5, h - 0.5, n)
+        frame = atoms_frame(y, y / h + rng.normal(0, 0.05, n), rng.normal(0, 0.05, n),
+                            radius=rng.uniform(0.4, 0.6, n), lx=lx, step=s)
+        i1 = np.tile(np.arange(1, n + 1), 2)
+        i2 = (i1 - 1 + np.repeat([1, 2], n)) % n + 1
+        frames.append((frame, contacts_frame(i1, i2, rng.normal(0, 0.7, (2 * n, 2)),
+                                             rng.normal(0, 1.0, (2 * n, 2)), s)))
+    bins = np.linspace(4.0, h - 4.0, 65)
+    k = make_kernel(name, 1.0)
+    res = {}
+    for per in (prof.SUBGRID_PER_WIDTH, 4 * prof.SUBGRID_PER_WIDTH):
+        monkeypatch.setattr(prof, "SUBGRID_PER_WIDTH", per)
+        res[per] = profile_of(frames, k, bins, lo=0.0, hi=h)
+    (m, e, _), (ref, ref_e, _) = res.values()
+    for key in ("rho", "phi", "v", "dv", "sxx", "syy", "sxy", "syx", "p", "tau"):
+        assert np.max(np.abs(m[key] - ref[key]) / e[key]) < 0.05, key
+    if name == "lucy":
+        assert np.max(np.abs(m["gamma_dot"] - ref["gamma_dot"]) / e["gamma_dot"]) < 0.05
+    z = np.sqrt(np.mean(((m["gamma_dot"] - 1 / h) / e["gamma_dot"]) ** 2))
+    z_ref = np.sqrt(np.mean(((ref["gamma_dot"] - 1 / h) / ref_e["gamma_dot"]) ** 2))
+    assert z == pytest.approx(z_ref, rel=0.05)
 
 
 @pytest.mark.parametrize("name", list(KERNELS))

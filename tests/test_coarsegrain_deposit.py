@@ -166,6 +166,16 @@ def test_contact_rows_and_their_checks(backend):
     key = np.minimum(id1, id2) * 400 + np.maximum(id1, id2)
     expect = 2 if len(np.unique(key)) < n else 0
     assert D.contact_rows(np.arange(1.0, 400.0), id1, id2, backend=backend)[1] == expect == 2
+    # a grain with 100 partners (a bucket past the pairwise check: sorted) and many with few
+    hub1, hub2 = np.full(100, 5.0), np.arange(101.0, 201.0)
+    ring1 = np.arange(1.0, 400.0)
+    ring2 = ring1 % 399 + 1
+    id1, id2 = np.concatenate([hub1, ring1]), np.concatenate([hub2, ring2])
+    rows, status = D.contact_rows(np.arange(1.0, 400.0), id1, id2, backend=backend)
+    assert status == 0 and (rows == id1 - 1).all()
+    for i, j in ((5.0, 150.0), (150.0, 5.0), (200.0, 201.0), (1.0, 399.0)):  # one pair again
+        assert D.contact_rows(np.arange(1.0, 400.0), np.append(id1, i), np.append(id2, j),
+                              backend=backend)[1] == 2, (i, j)
 
 
 def test_bad_contact_frames_raise_before_any_deposit():

@@ -94,10 +94,19 @@ def test_x_average_of_grid_equals_1d_profile_with_contacts():
         assert np.allclose(grid[f2].mean(axis=0), mean[f1], rtol=5e-4), f2
     jx = (grid["rho"] * grid["vx"]).mean(axis=0)
     assert np.allclose(jx / grid["rho"].mean(axis=0), mean["v"], rtol=5e-4)
-    # contact stress: Gauss-Legendre (5 points) on the branch vs the exact CDF line integral
-    for comp in ("sxx", "sxy", "syx", "syy"):
-        a, b = grid[f"{comp}_contact"].mean(axis=0), mean[f"{comp}_contact"]
-        assert np.allclose(a, b, rtol=0, atol=1e-3 * np.abs(b).max()), comp
+    # contact stress, each route against the exact line integral of psi along the branches:
+    # the profile's sub-grid deposits (Simpson / CDF) within 1e-3 of the largest value (5e-4
+    # at h = w/20 for this one frame of 1200 random contacts), the grid's 5-point
+    # Gauss-Legendre on the branch within 2e-3 (1.2e-3: branches across the cut at 3w)
+    y1 = y[i1 - 1]
+    seg = k.segment(yc[:, None], (y1 - d[:, 1])[None, :], y1[None, :])
+    for a, comp in enumerate("xy"):
+        for b, comp2 in enumerate("xy"):
+            exact = seg @ (f[:, a] * d[:, b]) / LX
+            tol = 1e-3 * np.abs(exact).max()
+            key = f"s{comp}{comp2}_contact"
+            assert np.abs(grid[key].mean(axis=0) - exact).max() < 2 * tol, key
+            assert np.abs(mean[key] - exact).max() < tol, key
 
 
 def test_cli_grid_npz_and_csv(tmp_path, capsys):
