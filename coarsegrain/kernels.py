@@ -73,6 +73,11 @@ class Kernel:
         averaged over the node's hat function, so that its steps are not sampled point-wise."""
         return self.value(u)
 
+    def node_samples(self, u, spacing: float):
+        """(:meth:`node_value`, :meth:`gradient`) at the same distances (a kernel may share
+        their work)."""
+        return self.node_value(u, spacing), self.gradient(u, spacing)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(width={self.width})"
 
@@ -118,10 +123,7 @@ class Gaussian(Kernel):
         not at all, a jump of psi(3w) h in a bin (2e-4 of the density at h = w/20) between
         bins that lie at the same place relative to the nodes. The integral, 1 - O(psi'(3w)
         h^2) before the division, keeps the mass exact."""
-        u = np.asarray(u, dtype=float)
-        c = self.cutoff
-        box = _hat_cdf(u + c, spacing) - _hat_cdf(u - c, spacing)
-        return self._smooth(u) * box / _hat_window_mass(self.cut_sigmas, spacing / self.width)
+        return self.node_samples(u, spacing)[0]
 
     @property
     def jump(self) -> float:
@@ -132,12 +134,15 @@ class Gaussian(Kernel):
         """d/du of :meth:`node_value`: the smooth part inside the window plus the two steps of
         the cut, psi(3w) (delta(u + 3w) - delta(u - 3w)), read through the node's hat. Without
         the steps gradients of smooth fields would read 6 psi(3w) w ~ 2.7 % low."""
+        return self.node_samples(u, spacing)[1]
+
+    def node_samples(self, u, spacing: float):
         u = np.asarray(u, dtype=float)
         c, w = self.cutoff, self.width
         box = _hat_cdf(u + c, spacing) - _hat_cdf(u - c, spacing)
         edges = _hat(u + c, spacing) - _hat(u - c, spacing)
-        return (self._smooth(u) * (-u / w**2 * box + edges)
-                / _hat_window_mass(self.cut_sigmas, spacing / self.width))
+        smooth = self._smooth(u) / _hat_window_mass(self.cut_sigmas, spacing / self.width)
+        return smooth * box, smooth * (-u / w**2 * box + edges)
 
 
 @functools.lru_cache(maxsize=64)

@@ -385,7 +385,7 @@ class ProfileAccumulator:
         kern, grid = self.kernel, self.grid
         start, u = band_offsets(bins, grid.origin, grid.spacing, grid.size,
                                 kern.cutoff + 2 * grid.spacing)
-        vals = [kern.node_value(u, grid.spacing), kern.gradient(u, grid.spacing)]
+        vals = list(kern.node_samples(u, grid.spacing))
         if self.layout.cdf:
             vals.append(kern.cdf(u))
         bands = (vals, start, BandTiles(vals, start) if deposit.HAVE_NUMBA else None)
@@ -408,9 +408,9 @@ class ProfileAccumulator:
                                                sums.frames, group, ngroups,
                                                group * sums.block_len, npt, lay.grad)
 
-            def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins)
+            def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins), a view
                 prod = tiles.apply(which, x.reshape(grid.size, -1))
-                return np.ascontiguousarray(prod.reshape(nbins, nblk, -1).transpose(2, 1, 0))
+                return prod.reshape(nbins, nblk, -1).transpose(2, 1, 0)
 
             vals, grads = apply(0, xv), apply(1, xg)
             if ncdf:

@@ -291,38 +291,45 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
     ``dump local`` writes no binary) gives frames of kind "local", any other one "atoms".
     """
     path = Path(path)
-    try:  # one copy, into a writable buffer: a frame's table is a view of it (single chunk)
-        with open(path, "rb") as f:
-            buf = bytearray(os.fstat(f.fileno()).st_size)
-            got = f.readinto(buf)
+    try:
+        f = open(path, "rb")
     except OSError as e:
         raise DumpError(f"{path}: cannot open: {e.strerror}") from None
-    raw = memoryview(buf)[:got]
-    pos = 0
+    with f:
+        yield from _binary_frames(path, f, keep)
+
+
+def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
+    """The frames of an open binary dump, one at a time (memory flat in the number of frames):
+    headers by small reads, each frame's values read once, straight into their array."""
     step: int | None = None
     names: list[str] | None = None
 
-    def take(fmt: str):
-        nonlocal pos
-        size = struct.calcsize(fmt)
-        if pos + size > len(raw):
+    def take(fmt: str | struct.Struct):
+        st = fmt if isinstance(fmt, struct.Struct) else struct.Struct(fmt)
+        got = f.read(st.size)
+        if len(got) < st.size:
             where = f"frame step {step}" if step is not None else "frame header"
-            raise DumpError(f"{path}: {where}: truncated (binary file ends at byte {len(raw)})")
-        out = struct.unpack_from(fmt, raw, pos)
-        pos += size
+            raise DumpError(f"{path}: {where}: truncated (binary file ends at byte "
+                            f"{f.tell()})")
+        out = st.unpack(got)
         return out if len(out) > 1 else out[0]
 
     def take_str(n: int) -> str:
-        nonlocal pos
-        if n < 0 or pos + n > len(raw):
+        got = f.read(n) if n >= 0 else b""
+        if n < 0 or len(got) < n:
             raise DumpError(f"{path}: frame step {step}: truncated or corrupt string header")
-        s = bytes(raw[pos:pos + n]).decode(errors="replace")
-        pos += n
-        return s
+        return got.decode(errors="replace")
 
-    while pos < len(raw):
+    while True:
         step = None
-        first = take("<q")
+        first = f.read(8)
+        if not first:
+            return
+        if len(first) < 8:
+            raise DumpError(f"{path}: frame header: truncated (binary file ends at byte "
+                            f"{f.tell()})")
+        first = struct.unpack("<q", first)[0]
         if first >= 0:
             raise DumpError(f"{path}: old binary dump format without column names; "
                             "rewrite it with LAMMPS 2020 or later, or convert it to text")
@@ -331,12 +338,13 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
             raise DumpError(f"{path}: not a LAMMPS binary dump (magic {magic!r})")
         kind = "local" if magic == "DUMPLOCAL" else "atoms"
         # endian, revision, step, natoms, triclinic, 6 boundary codes, 6 box bounds, size_one
-        if pos + _BINARY_HEAD.size > len(raw):
-            if pos + 16 <= len(raw):  # the step is known
-                step = struct.unpack_from("<q", raw, pos + 8)[0]
-            take("<" + "x" * _BINARY_HEAD.size)  # raises, naming the frame where known
-        head = _BINARY_HEAD.unpack_from(raw, pos)
-        pos += _BINARY_HEAD.size
+        got = f.read(_BINARY_HEAD.size)
+        if len(got) < _BINARY_HEAD.size:
+            if len(got) >= 16:  # the step is known
+                step = struct.unpack_from("<q", got, 8)[0]
+            where = f"frame step {step}" if step is not None else "frame header"
+            raise DumpError(f"{path}: {where}: truncated (binary file ends at byte {f.tell()})")
+        head = _BINARY_HEAD.unpack(got)
         endian, revision, step, natoms, triclinic = head[:5]
         bounds, size_one = head[5:11], head[17]
         if endian != 1:
@@ -356,25 +364,33 @@ def iter_binary_dump(path: str | Path, keep: Callable[[int], bool] | None = None
             raise DumpError(f"{path}: frame step {step}: {len(columns)} column names for "
                             f"{size_one} values per atom")
         nchunk = take("<i")
-        chunks = []
+        wanted = keep is None or keep(step)
+        total = natoms * size_one
+        values = np.empty(total if wanted else 0)  # uninitialised: the reads fill it
+        filled = 0
         for _ in range(nchunk):
             n = take("<i")
-            if n < 0 or pos + 8 * n > len(raw):
+            if n < 0 or filled + n > total:
+                raise DumpError(f"{path}: frame step {step}: more values than {natoms} atoms "
+                                f"x {size_one} columns")
+            if wanted:
+                got = f.readinto(memoryview(values[filled:filled + n]).cast("B"))
+            else:
+                start = f.tell()
+                got = f.seek(8 * n, 1) - start
+                got = min(got, max(0, os.fstat(f.fileno()).st_size - start))
+            if got < 8 * n:
                 raise DumpError(f"{path}: frame step {step}: truncated (atom data incomplete)")
-            if n:
-                chunks.append(np.frombuffer(raw, dtype="<f8", count=n, offset=pos))
-            pos += 8 * n
-        values = (chunks[0] if len(chunks) == 1 else np.concatenate(chunks) if chunks
-                  else np.empty(0))
-        if values.size != natoms * size_one:
-            raise DumpError(f"{path}: frame step {step}: {values.size} values for {natoms} atoms "
+            filled += n
+        if filled != total:
+            raise DumpError(f"{path}: frame step {step}: {filled} values for {natoms} atoms "
                             f"x {size_one} columns")
         boundary = " ".join(_BOUNDARY_CHARS[bounds[2 * i]] + _BOUNDARY_CHARS[bounds[2 * i + 1]]
                             for i in range(3))
-        if keep is not None and not keep(step):
+        if not wanted:
             data = np.empty((0, size_one))
         else:
-            data = values.reshape(natoms, size_one)  # rows x columns, in place
+            data = values.reshape(natoms, size_one)  # rows x columns, as in the file
         if names is None:
             names = _binary_names(path, columns)
         yield Frame(step, kind, box, boundary, names, data, str(path))
