@@ -404,9 +404,10 @@ class ProfileAccumulator:
             stored = sums.blocks
             ngroups = len(stored) // group
             nblk = 1 + ngroups
-            xv, xg, xc, prefix = deposit.group_columns(stored, sums.target((grid.size, lay.width)),
-                                               sums.frames, group, ngroups,
-                                               group * sums.block_len, npt, lay.grad)
+            partial = sums.target((grid.size, lay.width))
+            xv, xg, xc, prefix = deposit.group_columns(stored, partial, sums.frames, group,
+                                                       ngroups, group * sums.block_len, npt,
+                                                       lay.grad)
 
             def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins), a view
                 prod = tiles.apply(which, x.reshape(grid.size, -1))

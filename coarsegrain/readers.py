@@ -68,8 +68,8 @@ class Frame:
     def gather(self, names: Iterable[str]) -> None:
         """Make :meth:`col` return contiguous copies of the ``names`` present, copied in one
         pass over the rows. A binary frame's table is the file's rows x columns, so a column
-        is strided: every pass over one column reads the whole table. Fields call this for
-        the columns they read several times."""
+        is strided: every pass over one column reads the whole table. The profile fields call
+        this for the columns they read."""
         if self.data.flags.f_contiguous:
             return
         idx = [self.columns.index(n) for n in names if n in self.columns
