@@ -145,18 +145,6 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             _nb_point_t(out, ccdf, origin, inv_h, y1, fd, -scale / dd, True)
 
     @numba.njit(cache=True, nogil=True)
-    def _nb_fd_sums(d, f, sums):
-        """sums[a * dim + b] += sum_c f_a d_b (sequential over the contacts)."""
-        dim = len(d)
-        for a in range(dim):
-            for b in range(dim):
-                fa, db = f[a], d[b]
-                s = 0.0
-                for i in range(fa.shape[0]):
-                    s += fa[i] * db[i]
-                sums[a * dim + b] += s
-
-    @numba.njit(cache=True, nogil=True)
     def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
                                 sums):
         """As _nb_contacts for a box-axis coordinate of a 2D frame, from the branch d and force f
@@ -165,23 +153,35 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         ``sums``."""
         sixth = scale * (1.0 / 6.0)
         d0, d1, f0, f1, dq_ = d[0], d[1], f[0], f[1], d[axis]
+        s0 = s1 = s2 = s3 = 0.0  # sum_c f_a d_b, sequential over the contacts
         for i in range(q1.shape[0]):
             fd = (f0[i] * d0[i], f0[i] * d1[i], f1[i] * d0[i], f1[i] * d1[i])
+            s0 += fd[0]
+            s1 += fd[1]
+            s2 += fd[2]
+            s3 += fd[3]
             _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
-        _nb_fd_sums(d, f, sums)
+        sums[0] += s0
+        sums[1] += s1
+        sums[2] += s2
+        sums[3] += s3
 
     @numba.njit(cache=True, nogil=True)
     def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
                                 sums):
         """_nb_contacts_cartesian2 for 3D frames (nine channels f_a d_b)."""
         sixth = scale * (1.0 / 6.0)
+        acc = np.zeros(9)  # sum_c f_a d_b, sequential over the contacts
         d0, d1, d2, f0, f1, f2, dq_ = d[0], d[1], d[2], f[0], f[1], f[2], d[axis]
         for i in range(q1.shape[0]):
             fd = (f0[i] * d0[i], f0[i] * d1[i], f0[i] * d2[i],
                   f1[i] * d0[i], f1[i] * d1[i], f1[i] * d2[i],
                   f2[i] * d0[i], f2[i] * d1[i], f2[i] * d2[i])
+            for c in range(9):
+                acc[c] += fd[c]
             _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
-        _nb_fd_sums(d, f, sums)
+        for c in range(9):
+            sums[c] += acc[c]
 
     @numba.njit(cache=True, nogil=True)
     def _nb_grains_cartesian(out, cg, cv, origin, inv_h, scale, q, typ, ftype, mass, radius, v,

@@ -200,11 +200,9 @@ class ProfileAccumulator:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: contact frames for some "
                             "atom frames only")
         lay, grid = self.layout, self.grid
-        axes = "xyz"[:dim]
-        atoms.gather(["id", "type", "radius", "mass", *axes, *("v" + a for a in axes), spin_col,
-                      *(VIRIAL_COLUMNS if has_virial else ())])
-        if contacts is not None:
-            contacts.gather(["id1", "id2", *("d" + a for a in axes), *("f" + a for a in axes)])
+        # the columns numpy reads several times, made contiguous (one pass over the rows); the
+        # compiled loops read each of the others once, row by row
+        atoms.gather(["type", "xyz"[co.gradient_axis]])
         fr = co.frame(atoms, dim)
         typ = atoms.col("type")
         radius = atoms.col("radius")

@@ -69,7 +69,7 @@ class Frame:
         """Make :meth:`col` return contiguous copies of the ``names`` present, copied in one
         pass over the rows. A binary frame's table is the file's rows x columns, so a column
         is strided: every pass over one column reads the whole table. The profile fields call
-        this for the columns they read."""
+        this for the columns that numpy reads several times."""
         if self.data.flags.f_contiguous:
             return
         idx = [self.columns.index(n) for n in names if n in self.columns
