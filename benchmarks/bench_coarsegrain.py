@@ -4,10 +4,11 @@
         [--repeat 3] [--only SUBSTRING]
 
 ``--before DIR``: DIR is a copy of an older coarsegrain package (any folder name, e.g. /tmp/old/cg);
-the coarse-graining rows are then timed for it too, interleaved with the current one (same run),
-each version with its own geometry and kernel objects (the fused compiled routes check the
-coordinate classes by identity). ``--only``: time only the rows whose label contains SUBSTRING
-(e.g. ``--only "coarse-grain only"``; the MDAnalysis comparison is skipped unless it matches).
+every row (but the MDAnalysis ones) is then timed for it too, interleaved with the current one
+(same run), each version with its own readers, geometry and kernel objects (the fused compiled
+routes check the coordinate classes by identity; a reader's frame layout is part of its version).
+``--only``: time only the rows whose label contains SUBSTRING (e.g. ``--only "coarse-grain only"``;
+the MDAnalysis comparison is skipped unless it matches). One BLAS thread: the goal is per core.
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
