@@ -13,6 +13,10 @@ Linear deposits: a weight at fractional node coordinate t = (y - origin) / h goe
 k = min(floor t, size - 2) and k + 1 with fractions 1 - (t - k) and t - k. Point deposits off the
 grid are dropped (psi = 0 on every bin there); CDF deposits are clipped to the end nodes (C is
 constant beyond them). Every deposit is multiplied by ``scale`` (1 / cross-section).
+
+Also here, compiled where numba is: the contact id check (:func:`contact_rows`), the one-pass
+column copy of a rows x columns table (:func:`gather_columns`) and the end-of-window node-major
+layout of the block sums (:func:`group_columns`).
 """
 
 from __future__ import annotations
