@@ -304,14 +304,17 @@ def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
     headers by small reads, each frame's values read once, straight into their array."""
     step: int | None = None
     names: list[str] | None = None
+    size = os.fstat(f.fileno()).st_size
 
-    def take(fmt: str | struct.Struct):
-        st = fmt if isinstance(fmt, struct.Struct) else struct.Struct(fmt)
+    def truncated() -> DumpError:
+        where = f"frame step {step}" if step is not None else "frame header"
+        return DumpError(f"{path}: {where}: truncated (binary file ends at byte {f.tell()})")
+
+    def take(fmt: str):
+        st = struct.Struct(fmt)
         got = f.read(st.size)
         if len(got) < st.size:
-            where = f"frame step {step}" if step is not None else "frame header"
-            raise DumpError(f"{path}: {where}: truncated (binary file ends at byte "
-                            f"{f.tell()})")
+            raise truncated()
         out = st.unpack(got)
         return out if len(out) > 1 else out[0]
 
@@ -327,8 +330,7 @@ def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
         if not first:
             return
         if len(first) < 8:
-            raise DumpError(f"{path}: frame header: truncated (binary file ends at byte "
-                            f"{f.tell()})")
+            raise truncated()
         first = struct.unpack("<q", first)[0]
         if first >= 0:
             raise DumpError(f"{path}: old binary dump format without column names; "
@@ -342,8 +344,7 @@ def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
         if len(got) < _BINARY_HEAD.size:
             if len(got) >= 16:  # the step is known
                 step = struct.unpack_from("<q", got, 8)[0]
-            where = f"frame step {step}" if step is not None else "frame header"
-            raise DumpError(f"{path}: {where}: truncated (binary file ends at byte {f.tell()})")
+            raise truncated()
         head = _BINARY_HEAD.unpack(got)
         endian, revision, step, natoms, triclinic = head[:5]
         bounds, size_one = head[5:11], head[17]
@@ -377,8 +378,7 @@ def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
                 got = f.readinto(memoryview(values[filled:filled + n]).cast("B"))
             else:
                 start = f.tell()
-                got = f.seek(8 * n, 1) - start
-                got = min(got, max(0, os.fstat(f.fileno()).st_size - start))
+                got = min(f.seek(8 * n, 1), size) - start
             if got < 8 * n:
                 raise DumpError(f"{path}: frame step {step}: truncated (atom data incomplete)")
             filled += n
