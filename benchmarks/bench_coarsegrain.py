@@ -8,7 +8,9 @@ every row (but the MDAnalysis ones) is then timed for it too, interleaved with t
 (same run), each version with its own readers, geometry and kernel objects (the fused compiled
 routes check the coordinate classes by identity; a reader's frame layout is part of its version).
 ``--only``: time only the rows whose label contains SUBSTRING (e.g. ``--only "coarse-grain only"``;
-the MDAnalysis comparison is skipped unless it matches). One BLAS thread: the goal is per core.
+the MDAnalysis comparison is skipped unless it matches). The width-scan rows (``--only "width
+scan"``) time the current package only: a scan of w = 0.5, 1, 2 in one pass vs a pass per width.
+One BLAS thread: the goal is per core.
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
@@ -191,6 +193,9 @@ def main():
                     lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), False)
         t_bbcg = rate("read + coarse-grain binary (+ binary contacts)",
                       lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), True)
+        if args.only is None or args.only in "width scan":
+            width_scan(args, n, h, lambda: readers.iter_run_frames([d / "atoms.bin"],
+                                                                   bin_contacts))
         if args.only is None or "in memory" in args.only or "coarse-grain only" in args.only:
             rate("coarse-grain only (in memory, no contacts)", in_memory(binary_atoms), True)
             t_c = rate("coarse-grain only (in memory, + contacts)", in_memory(
@@ -228,6 +233,43 @@ def main():
         if None not in (t_bb, t_bbcg):
             print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}; "
                   f"coarse-graining beyond the read / read {(t_bbcg - t_bb) / t_bb:.2f}")
+
+
+def width_scan(args, n, h, frames_iter, widths=(0.5, 1.0, 2.0)):
+    """A width scan on the all-binary dumps (current package): every width from one pass over
+    the frames (shared deposits, as ``scan-width``) vs a pass per width (read + coarse-grain
+    each time), best of ``--repeat``, interleaved."""
+    geo = profile_geometry("plane_shear")
+    bins = np.linspace(0.25, h - 0.25, int(h / 0.25))
+    best = {}
+
+    def one_pass(kernels):
+        acc = ProfileAccumulator(geo, kernels, 2, grid_lo=0, grid_hi=h)
+        count = 0
+        for a, c in frames_iter():
+            acc.add(a, c)
+            count += 1
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for k in kernels:
+                acc.fields(bins, k)
+        return count
+
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        count = one_pass([make_kernel("gaussian", w) for w in widths])
+        t1 = time.perf_counter()
+        for w in widths:
+            one_pass([make_kernel("gaussian", w)])
+        t2 = time.perf_counter()
+        for tag, dt in (("one pass", t1 - t0), ("a pass per width", t2 - t1)):
+            best[tag] = min(best.get(tag, dt), dt / count)
+    label = f"width scan w = {', '.join(f'{w:g}' for w in widths)} (all binary), "
+    for tag, dt in best.items():
+        print(f"{label + tag:55s} {n / dt / 1e6:7.2f} M particle-frames/s "
+              f"({dt * 1e3:6.2f} ms/frame)")
+    ratio = best["a pass per width"] / best["one pass"]
+    print(f"width scan: a pass per width / one pass {ratio:.2f}")
 
 
 if __name__ == "__main__":

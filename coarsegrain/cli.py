@@ -12,7 +12,7 @@ import numpy as np
 from continuum.case import CaseError, load_case
 
 from .kernels import KERNELS
-from .pipeline import coarse_grain, write_fields
+from .pipeline import coarse_grain_widths, write_fields
 from .readers import READERS, DumpError
 
 
@@ -43,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="kernel width in d: Gaussian standard deviation, Lucy/Heaviside "
                         "half-width (default 1; ~2.5 for a 5 d representative volume)")
     p.add_argument("--out", type=Path, required=True, help="fields.csv (fields.json beside it)")
-    s = sub.add_parser("scan-width", help="fields for several kernel widths (one table each)")
+    s = sub.add_parser("scan-width", help="fields for several kernel widths (one table each), "
+                       "all from one pass over the frames")
     _common(s)
     s.add_argument("--widths", type=float, nargs="+", required=True)
     s.add_argument("--out", type=Path, required=True,
@@ -80,16 +81,17 @@ def main(argv: list[str] | None = None) -> int:
         widths = [args.width] if args.command == "profile" else args.widths
         if len(set(widths)) != len(widths) or min(widths) <= 0:
             raise DumpError(f"--widths {' '.join(map(str, widths))}: must be distinct and > 0")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            # every width from one pass over the frames (the deposits are shared)
+            results = coarse_grain_widths(args.inputs, case, kernel=args.kernel, widths=widths,
+                                          bins=args.bins, skip_time=args.skip,
+                                          skip_strain=args.skip_strain, dt=args.dt,
+                                          show_progress=not args.quiet, reader=args.reader)
+        for msg in dict.fromkeys(str(c.message) for c in caught):  # once each (per width)
+            print(f"coarsegrain: warning: {msg}", file=sys.stderr)
         done = []
-        for w in widths:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                table, meta = coarse_grain(args.inputs, case, kernel=args.kernel, width=w,
-                                           bins=args.bins, skip_time=args.skip,
-                                           skip_strain=args.skip_strain, dt=args.dt,
-                                           show_progress=not args.quiet, reader=args.reader)
-            for c in caught:
-                print(f"coarsegrain: warning: {c.message}", file=sys.stderr)
+        for w, (table, meta) in zip(widths, results, strict=True):
             out = args.out if args.command == "profile" else \
                 args.out.with_name(f"{args.out.stem}_w{w:g}.csv")
             csv, js = write_fields(table, meta, out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -126,15 +127,28 @@ def _gather(inputs: list[Path]) -> tuple[list[Path], list[Path], Path | None]:
 
 
 def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", width: float = 1.0,
-                 bins: int | None = None, skip_time: float | None = None,
-                 skip_strain: float | None = None, dt: float | None = None,
-                 manifest: dict | None = None, show_progress: bool = False,
-                 reader: str = "fast"):
-    """Coarse-grain dumps of one case; returns (table DataFrame, metadata dict). ``reader``:
-    ``fast`` or ``mdanalysis`` for the atom dumps (readers.iter_atom_dump)."""
+                 **options):
+    """Coarse-grain dumps of one case; returns (table DataFrame, metadata dict). Options as
+    :func:`coarse_grain_widths` (bins, skip_time, skip_strain, dt, manifest, show_progress,
+    reader)."""
+    return coarse_grain_widths(inputs, case, kernel=kernel, widths=[width], **options)[0]
+
+
+def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussian",
+                        widths: list[float], bins: int | None = None,
+                        skip_time: float | None = None, skip_strain: float | None = None,
+                        dt: float | None = None, manifest: dict | None = None,
+                        show_progress: bool = False, reader: str = "fast"):
+    """Coarse-grain dumps of one case for each kernel width of ``widths`` in ONE pass over the
+    frames (the deposits are shared, see :class:`.profile.ProfileAccumulator`); returns
+    [(table DataFrame, metadata dict)] in the order of ``widths``. ``reader``: ``fast`` or
+    ``mdanalysis`` for the atom dumps (readers.iter_atom_dump)."""
     geo = profile_geometry(case["geometry"])
     dim = int(case.get("dimension", 2))
-    kern = make_kernel(kernel, width)
+    widths = [float(w) for w in widths]
+    if not widths or len(set(widths)) != len(widths):
+        raise ValueError(f"widths {widths}: need one or more distinct kernel widths")
+    kerns = [make_kernel(kernel, w) for w in widths]
     atom_files, contact_files, run_dir = _gather([Path(p) for p in inputs])
     if manifest is None and run_dir is not None and (run_dir / "manifest.json").is_file():
         manifest = read_manifest(run_dir / "manifest.json")
@@ -152,7 +166,7 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
     done = 0
     for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window, reader=reader):
         if acc is None:
-            acc = _accumulator(atoms, geo, kern, dim)
+            acc = _accumulator(atoms, geo, kerns, dim)
         acc.add(atoms, contacts)
         done += 1
         if show_progress and total and (done % max(1, total // 20) == 0 or done == total):
@@ -175,20 +189,17 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
     span = hi - lo
     nbins = bins or max(1, int(round(span / DEFAULT_BIN_SPACING)))
     centres = lo + (np.arange(nbins) + 0.5) * span / nbins
-    mean, err, blocks = acc.fields(centres)
-    table = _table(geo.coordinate, centres, mean, err)
+    common = {"subgrid_spacing": acc.grid.spacing, "simpson_max_segment": acc.simpson_dy,
+              "coordinate": geo.coordinate, "origin": ORIGINS[geo.origin], "span": [lo, hi],
+              "coordinates": geo.coords(dim).name, "flowing_type": geo.flowing_type,
+              "stress_source": "contact" if acc.have_contacts else
+              ("virial" if acc.have_virial else None),
+              "grain_diameter": acc.grain_d, "rho_s": acc.rho_s,
+              "kinetic_stress": "fluctuations about the time-averaged coarse-grained velocity "
+              "(per block)"}
+    if len(widths) > 1:
+        common["one_pass_widths"] = widths  # the deposits these fields share
     meta = {
-        "case": case,
-        "coarse_graining": {"kernel": kern.name, "width": kern.width, "bins": nbins,
-                            "cutoff": kern.cutoff, "subgrid_spacing": acc.grid.spacing,
-                            "coordinate": geo.coordinate, "origin": ORIGINS[geo.origin],
-                            "span": [lo, hi], "coordinates": geo.coords(dim).name,
-                            "flowing_type": geo.flowing_type,
-                            "stress_source": "contact" if acc.have_contacts else
-                            ("virial" if acc.have_virial else None),
-                            "grain_diameter": acc.grain_d, "rho_s": acc.rho_s,
-                            "kinetic_stress": "fluctuations about the time-averaged coarse-grained "
-                            "velocity (per block)", **blocks},
         "window": {"start": None, "end": None, "frames": acc.sums.frames,
                    "start_step": acc.first_step, "end_step": acc.last_step},
         "units": "reduced: d = 1 (mean grain diameter), rho_s = 1; stress in units of the imposed "
@@ -206,7 +217,14 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
         meta["window"]["end"] = (acc.last_step - origin) * dt_
         meta["window"]["time_origin"] = "start of the measured phase"
     flag_steady_state(meta["window"], window, manifest)
-    return table, meta
+    out = []
+    for kern in kerns:
+        mean, err, blocks = acc.fields(centres, kern)
+        cg = {"kernel": kern.name, "width": kern.width, "bins": nbins, "cutoff": kern.cutoff,
+              **common, **blocks}
+        out.append((_table(geo.coordinate, centres, mean, err),
+                    {"case": case, "coarse_graining": cg, **copy.deepcopy(meta)}))
+    return out
 
 
 def _name_step_in(path: Path, window: Window) -> bool:
@@ -221,7 +239,8 @@ ORIGINS = {"low_wall": "mean centre line of the low-wall grains (type 2)",
 
 
 def _accumulator(atoms, geo, kern, dim) -> ProfileAccumulator:
-    """Accumulator whose sub-grid covers the first frame's span, with room for walls to move."""
+    """Accumulator whose sub-grid covers the first frame's span, with room for walls to move
+    (``kern``: a kernel or a list of them, as ProfileAccumulator)."""
     co = geo.coords(dim)
     fr = co.frame(atoms, dim)
     shift, lo, hi = geo.edges(fr.q, atoms.col("type"), atoms.col("radius"))

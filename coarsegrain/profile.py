@@ -22,6 +22,7 @@ checks it against the exact kernel sum). Contact segments go through the kernel'
 from y2 to y1 with weight q = f_a d_b / (y1 - y2) is a deposit +q at y2 and -q at y1 convolved with
 C; segments shorter than ``kernel.simpson_below * width`` use Simpson's rule on point deposits
 instead (accurate where 1/(y1 - y2) would amplify the interpolation error).
+Several kernels (a width scan) share one pass: see :class:`ProfileAccumulator`.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 import sys
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +93,34 @@ class SubGrid:
         return out
 
 
+def coarsened(grid: SubGrid, every: int, first: int = 0) -> SubGrid:
+    """The sub-grid of the nodes ``first``, ``first + every``, ... of ``grid``, reaching at least
+    to its end."""
+    return SubGrid(grid.origin + first * grid.spacing, grid.spacing * every,
+                   -(-(grid.size - 1 - first) // every) + 1)
+
+
+def restrict(x: np.ndarray, every: int, first: int = 0) -> np.ndarray:
+    """Deposits x (nodes, ...) on a sub-grid, moved onto :func:`coarsened` (``every``-th nodes
+    from ``first``): the deposit at fine node first + j every + i (0 <= i < every) is split
+    linearly between coarse nodes j and j + 1, (1 - i / every) and i / every; the ``first``
+    nodes below coarse node 0 are added to it. The coarse nodes being fine nodes, the coarse hat
+    functions are linear between fine nodes, so this equals depositing every weight straight
+    onto the coarse sub-grid (exactly, for positions on it; below it, as clipped there)."""
+    if every == 1 and first == 0:
+        return x
+    out = np.zeros((-(-(x.shape[0] - 1 - first) // every) + 1,) + x.shape[1:])
+    out[0] += x[:first].sum(axis=0)
+    for i in range(every):
+        xi = x[first + i::every]
+        if i == 0:
+            out[:len(xi)] += xi
+        else:
+            out[:len(xi)] += (1.0 - i / every) * xi
+            out[1:len(xi) + 1] += (i / every) * xi
+    return out
+
+
 def exact_point_sum(kernel: Kernel, bins, pos, weights, derivative=False):
     """Reference: sum_i w_i psi(bin - y_i) evaluated directly (O(N bins); for tests)."""
     u = np.asarray(bins)[:, None] - np.asarray(pos)[None, :]
@@ -132,16 +162,41 @@ class Layout:
 
 
 class ProfileAccumulator:
-    """Per-frame deposits of one window, summed in time blocks; fields at the end."""
+    """Per-frame deposits of one window, summed in time blocks; fields at the end.
 
-    def __init__(self, geometry: ProfileGeometry, kernel: Kernel, dim: int, *,
-                 grid_lo: float, grid_hi: float, max_blocks: int = 32):
-        self.geo, self.kernel, self.dim = geometry, kernel, dim
+    ``kernel``: one kernel, or several (a width scan): the deposits do not depend on the kernel
+    but for the sub-grid spacing (finest width / SUBGRID_PER_WIDTH), the sub-grid's reach (the
+    largest cutoff) and the segment length below which contacts go through Simpson's rule (the
+    smallest ``simpson_below * width``), so one pass over the frames serves every kernel given
+    here (``fields(bins, kernel)``); each kernel's fields then carry the error bounds of its own
+    single-kernel pass or smaller (docs/coarsegrain.md "Width scan").
+    """
+
+    def __init__(self, geometry: ProfileGeometry, kernel: Kernel | Sequence[Kernel], dim: int,
+                 *, grid_lo: float, grid_hi: float, max_blocks: int = 32):
+        self.kernels = (kernel,) if isinstance(kernel, Kernel) else tuple(kernel)
+        if not self.kernels or not all(isinstance(k, Kernel) for k in self.kernels):
+            raise ValueError(f"kernel: need a Kernel or a non-empty sequence of them, got "
+                             f"{kernel!r}")
+        self.geo, self.kernel, self.dim = geometry, self.kernels[0], dim
         self.coords = geometry.coords(dim)
         self.comps = self.coords.components(dim)
-        h = kernel.width / SUBGRID_PER_WIDTH
-        lo = grid_lo - kernel.cutoff - 2 * h
-        size = int(math.ceil((grid_hi + kernel.cutoff + 2 * h - lo) / h)) + 1
+        finest = min(k.width for k in self.kernels)
+        reach = max(k.cutoff for k in self.kernels)
+        self.simpson_dy = min(max(k.simpson_below * k.width, 1e-9 * k.width)
+                              for k in self.kernels)
+        h = finest / SUBGRID_PER_WIDTH
+        # a wider kernel's fields are taken on every m-th node (m = floor(w / finest): spacing
+        # w/40 .. w/20, never coarser than its own pass), the deposits restricted onto them
+        every = {id(k): max(1, int(math.floor(k.width / finest * (1 + 1e-12))))
+                 for k in self.kernels}
+        # nodes on the lattice grid_lo + k h, k from -(reach / h + 2 m): the finest kernel's
+        # nodes do not depend on which wider kernels share the pass, and every kernel's
+        # (coarsened) nodes lie on grid_lo + k m h, as in a pass of its own
+        pad = int(math.ceil(reach / h - 1e-9)) + 2 * max(every.values())
+        self._every = {key: (m, pad % m) for key, m in every.items()}
+        lo = grid_lo - pad * h
+        size = int(math.ceil((grid_hi - grid_lo) / h - 1e-9)) + 2 * pad + 1
         self.grid = SubGrid(lo, h, size)
         self.sums = FrameBlocks(max_blocks)  # deposits go straight into the block sums
         self.series = FrameSeries()  # small per-frame scalars for the autocorrelation (bounded)
@@ -159,7 +214,8 @@ class ProfileAccumulator:
         self.layout: Layout | None = None
         self.grain_d = None
         self.rho_s = None
-        self._band_cache = None
+        self._band_cache: dict = {}
+        self._columns_cache = None
 
     # window means of the per-frame geometry (None without frames that have them)
     @property
@@ -235,13 +291,13 @@ class ProfileAccumulator:
                 # fused: branch geometry, f_a d_b and both deposit routes in one compiled loop
                 fd_sum = scatter_contacts_cartesian(
                     out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing,
-                    q[rows1], dcols, fcols, co.gradient_axis, self._simpson_dy, scale)
+                    q[rows1], dcols, fcols, co.gradient_axis, self.simpson_dy, scale)
             else:
                 q1, q2, qm, fd = fr.contacts(q[rows1], rows1, np.stack(dcols, axis=1),
                                              np.stack(fcols, axis=1))
                 fd = fd.reshape(len(rows1), dim * dim)
                 scatter_contacts(out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin,
-                                 grid.spacing, q1, q2, qm, fd, self._simpson_dy, scale)
+                                 grid.spacing, q1, q2, qm, fd, self.simpson_dy, scale)
                 fd_sum = np.ones(len(fd)) @ fd
             totals += list(fd_sum)
         self.sums.commit()
@@ -327,11 +383,6 @@ class ProfileAccumulator:
                 totals += [float(x) for x in wv.sum(axis=0)]
         return totals
 
-    @property
-    def _simpson_dy(self) -> float:
-        """Segments with |dy| below this use Simpson's rule, the others the CDF."""
-        return max(self.kernel.simpson_below * self.kernel.width, 1e-9 * self.kernel.width)
-
     def _contact_rows(self, atoms: Frame, contacts: Frame) -> np.ndarray:
         """Atom rows of the first grain of each contact, after the checks (known ids, no
         duplicate pairs)."""
@@ -346,22 +397,32 @@ class ProfileAccumulator:
         return rows1
 
     # ---------------------------------------------------------------- at the end
-    def fields(self, bins: np.ndarray):
-        """(mean columns, error columns, block info) on the bin centres ``bins``."""
+    def fields(self, bins: np.ndarray, kernel: Kernel | None = None):
+        """(mean columns, error columns, block info) on the bin centres ``bins``, for ``kernel``
+        (one of the accumulator's kernels; default the first)."""
+        if kernel is None:
+            kernel = self.kernel
+        elif not any(kernel is k for k in self.kernels):
+            raise ValueError(f"kernel {kernel.name} w = {kernel.width:g}: not one of this "
+                             "accumulator's kernels (" + ", ".join(
+                                 f"{k.name} w = {k.width:g}" for k in self.kernels) + ")")
         if self.sums.frames == 0:
             raise DumpError("no frames in the averaging window")
         bins = np.asarray(bins, dtype=float)
-        if bins.min() - self.kernel.cutoff < self.grid.origin or \
-                bins.max() + self.kernel.cutoff > self.grid.end:
+        # (on a coarsened sub-grid, the deposits clipped to the end nodes, or below its first
+        # node, are moved onto its end nodes: those must be beyond every band)
+        margin = (self._every[id(kernel)][0] - 1) * self.grid.spacing
+        lo, hi = self.grid.origin + margin, self.grid.end - margin
+        if bins.min() - kernel.cutoff < lo or bins.max() + kernel.cutoff > hi:
             raise DumpError(f"bins [{bins.min():.3f}, {bins.max():.3f}] reach beyond the sub-grid "
-                            f"[{self.grid.origin:.3f}, {self.grid.end:.3f}] set from the first "
+                            f"[{lo:.3f}, {hi:.3f}] set from the first "
                             "frame; the wall moved too far")
         length, tau, enough = self.series.block_length(self.sums.frames)
         if not enough:
             warnings.warn(f"averaging window of {self.sums.frames} frames holds fewer than 5 "
                           f"blocks of 3 tau_int ({tau:.1f} frames): errors may be underestimated",
                           stacklevel=2)
-        raw, nblocks = self._raw(bins, length)
+        raw, nblocks = self._raw(bins, length, kernel)
         derived = self._derive(raw, bins)  # every column (1 + blocks, bins): mean, then blocks
         mean = {k: v[0] for k, v in derived.items()}
         if nblocks:  # one standard_error call over all columns: (blocks, columns, bins)
@@ -374,71 +435,83 @@ class ProfileAccumulator:
                 "blocks": nblocks}
         return mean, err, info
 
-    def _bands(self, bins: np.ndarray):
-        """(kernel samples [value, gradient, (CDF)] on every bin's band of nodes, band starts,
-        their dense tiles): cached on the accumulator for repeated calls with the same bins."""
+    def _bands(self, bins: np.ndarray, kern: Kernel, grid: SubGrid):
+        """(kernel samples [value, gradient, (CDF)] on every bin's band of nodes of ``grid``, band
+        starts, their dense tiles): cached per kernel for repeated calls with the same bins."""
         key = bins.tobytes()
-        if self._band_cache is not None and self._band_cache[0] == key:
-            return self._band_cache[1]
-        kern, grid = self.kernel, self.grid
+        cached = self._band_cache.get(id(kern))
+        if cached is not None and cached[0] == key:
+            return cached[1]
         start, u = band_offsets(bins, grid.origin, grid.spacing, grid.size,
                                 kern.cutoff + 2 * grid.spacing)
         vals = list(kern.node_samples(u, grid.spacing))
         if self.layout.cdf:
             vals.append(kern.cdf(u))
         bands = (vals, start, BandTiles(vals, start) if deposit.HAVE_NUMBA else None)
-        self._band_cache = (key, bands)
+        self._band_cache[id(kern)] = (key, bands)
         return bands
 
-    def _raw(self, bins: np.ndarray, length: int):
-        """(raw sums: name -> (1 + blocks, bins), number of blocks): the bin values of the window
-        mean (row 0) and of the means of consecutive complete blocks of ``length`` frames (a
-        trailing partial block is left out), banded products for all of them at once."""
+    def _columns(self, length: int):
+        """(point (nodes, 1 + groups, channels), gradient (nodes, 1 + groups, 2), CDF (nodes,
+        1 + groups, channels), CDF running sums along the nodes (nodes + 1, ...), groups): the
+        window mean (k = 0) and the means of consecutive complete groups of blocks of ``length``
+        frames (a trailing partial block is left out) of the deposits, node-major; the same for
+        every kernel, so cached for the frames summed so far."""
+        key = (self.sums.frames, length)
+        if self._columns_cache is not None and self._columns_cache[0] == key:
+            return self._columns_cache[1]
         lay, grid, sums = self.layout, self.grid, self.sums
-        vals_, start, tiles = self._bands(bins)
-        npt, ncdf, nbins = len(lay.point), len(lay.cdf), len(bins)
+        npt = len(lay.point)
         group = max(1, math.ceil(length / sums.block_len))
-        if deposit.HAVE_NUMBA:  # node-major columns in one compiled pass, BLAS on dense tiles
+        if deposit.HAVE_NUMBA:  # node-major columns in one compiled pass
             stored = sums.blocks
             ngroups = len(stored) // group
-            nblk = 1 + ngroups
             partial = sums.target((grid.size, lay.width))
             xv, xg, xc, prefix = deposit.group_columns(stored, partial, sums.frames, group,
                                                        ngroups, group * sums.block_len, npt,
                                                        lay.grad)
-
-            def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins), a view
-                prod = tiles.apply(which, x.reshape(grid.size, -1))
-                return prod.reshape(nbins, nblk, -1).transpose(2, 1, 0)
-
-            vals, grads = apply(0, xv), apply(1, xg)
-            if ncdf:
-                cdfv = apply(2, xc)
-                cdfv += prefix[start].transpose(2, 1, 0)  # the CDF's constant tail below a band
-            else:
-                cdfv = np.zeros((0, nblk, nbins))
-        else:  # numpy: (1 + blocks, nodes, ch) -> (nodes, 1 + blocks, ch), sparse products
+        else:  # numpy: (1 + blocks, nodes, ch) -> (nodes, 1 + blocks, ch)
             deps = np.concatenate([sums.mean()[None], sums.block_means(length)])
             ngroups = len(deps) - 1
-            nblk, size = deps.shape[0], grid.size
-            x = np.ascontiguousarray(deps.transpose(1, 0, 2))
+            x = deps.transpose(1, 0, 2)
+            xv = np.ascontiguousarray(x[:, :, :npt])
+            xg = np.ascontiguousarray(x[:, :, lay.grad])
+            xc = np.ascontiguousarray(x[:, :, lay.sl_cdf])
+            prefix = None
+        out = (xv, xg, xc, prefix, ngroups)
+        self._columns_cache = (key, out)
+        return out
 
-            def apply(v, cols):
-                sub = x[:, :, cols].reshape(size, -1)
-                prod = np.asarray(band_csr(v, start, size) @ sub)
-                return prod.reshape(nbins, nblk, -1)
+    def _raw(self, bins: np.ndarray, length: int, kernel: Kernel):
+        """(raw sums: name -> (1 + blocks, bins), number of blocks): the bin values of the window
+        mean (row 0) and of the block means (:meth:`_columns`), banded products for all of them
+        at once, on the kernel's (possibly coarsened) sub-grid."""
+        lay = self.layout
+        every, first = self._every[id(kernel)]
+        grid = coarsened(self.grid, every, first)
+        xv, xg, xc, prefix, ngroups = self._columns(length)
+        if every > 1:
+            xv, xg, xc = (restrict(x, every, first) for x in (xv, xg, xc))
+            prefix = None
+        if prefix is None and lay.cdf:  # the CDF's constant tail below a band: running sums
+            prefix = np.concatenate([np.zeros((1,) + xc.shape[1:]), np.cumsum(xc, axis=0)])
+        vals_, start, tiles = self._bands(bins, kernel, grid)
+        nbins, nblk = len(bins), 1 + ngroups
 
-            vals = apply(vals_[0], slice(0, npt))
-            grads = apply(vals_[1], lay.grad)
-            if ncdf:
-                cdfv = apply(vals_[2], lay.sl_cdf)
-                sub = x[:, :, lay.sl_cdf]
-                prefix = np.concatenate([np.zeros((1,) + sub.shape[1:]), np.cumsum(sub, axis=0)])
-                cdfv += prefix[start]
-            else:
-                cdfv = np.zeros((nbins, nblk, 0))
-            vals, grads, cdfv = (np.ascontiguousarray(v.transpose(2, 1, 0))
-                                 for v in (vals, grads, cdfv))
+        def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins), a view
+            flat = x.reshape(grid.size, -1)
+            if tiles is not None:  # BLAS on dense tiles
+                prod = tiles.apply(which, flat)
+            else:  # scipy CSR
+                prod = np.asarray(band_csr(vals_[which], start, grid.size) @ flat)
+            return prod.reshape(nbins, nblk, -1).transpose(2, 1, 0)
+
+        vals, grads = apply(0, xv), apply(1, xg)
+        if lay.cdf:
+            cdfv = apply(2, xc)
+            cdfv += prefix[start].transpose(2, 1, 0)
+        else:
+            cdfv = np.zeros((0, nblk, nbins))
         raw = {name: vals[i] for name, i in lay.index.items()}
         for i, name in enumerate(lay.cdf):
             raw[name] = raw[name] + cdfv[i]

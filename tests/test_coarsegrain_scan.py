@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
-from test_coarsegrain import synthetic_run
+from test_coarsegrain import PLANE, atoms_frame, contacts_frame, synthetic_run
 
 from coarsegrain.cli import main
+from coarsegrain.kernels import make_kernel
+from coarsegrain.profile import (
+    SUBGRID_PER_WIDTH,
+    ProfileAccumulator,
+    SubGrid,
+    coarsened,
+    exact_point_sum,
+    restrict,
+)
 from coarsegrain.scan import plateau_width, width_summary
 
 pytestmark = pytest.mark.filterwarnings("ignore:averaging window")
@@ -63,4 +74,104 @@ def test_cli_scan_width_writes_summary(tmp_path, capsys):
     assert summary["phi"].iloc[1] == pytest.approx(inner["phi"].mean(), rel=1e-7)
     out = capsys.readouterr().out
     assert "stop depending on w" in out or "no plateau" in out
+    # one pass for both widths: the finest width's table is the one `profile` writes alone
+    meta = json.loads((tmp_path / "out" / "scan_w1.json").read_text())
+    assert meta["coarse_graining"]["one_pass_widths"] == [0.5, 1.0]
+    assert meta["coarse_graining"]["subgrid_spacing"] == pytest.approx(0.5 / SUBGRID_PER_WIDTH)
+    assert main(["profile", str(run), "--width", "0.5", "--out", str(tmp_path / "p.csv"),
+                 "--bins", "40", "--quiet"]) == 0
+    alone, shared = pd.read_csv(tmp_path / "p.csv"), pd.read_csv(tmp_path / "out" / "scan_w0.5.csv")
+    assert list(alone.columns) == list(shared.columns)
+    # (the bins beyond the walls have p = 0 up to roundoff, where mu = tau / p is roundoff too)
+    ok = alone["p"].abs() > 1e-9 * alone["p"].abs().max()
+    assert ok.sum() > 30
+    assert np.allclose(alone[ok].to_numpy(), shared[ok].to_numpy(), rtol=1e-8, atol=1e-12,
+                       equal_nan=True)
     assert main(["scan-width", str(run), "--widths", "1", "1", "--out", str(stem)]) == 2
+
+
+# ------------------------------------------------------------- one pass for several widths
+
+def _random_frames(n=600, frames=3, seed=11):
+    """Grains with walls and velocities, contacts on both routes (Simpson and CDF)."""
+    rng = np.random.default_rng(seed)
+    y = rng.uniform(2, 18, n)
+    y[:40], y[40:80] = rng.uniform(1.9, 2.1, 40), rng.uniform(17.9, 18.1, 40)  # wall rows
+    types = np.ones(n)
+    types[:40], types[40:80] = 2, 3
+    id1 = np.arange(1, n + 1)
+    id2 = id1 % n + 1
+    d = rng.normal(0, 0.9, (n, 2))
+    f = rng.normal(0, 1.0, (n, 2))
+    out = [(atoms_frame(y, vx=0.05 * y + rng.normal(0, 0.1, n), vy=rng.normal(0, 0.1, n),
+                        types=types, step=s, radius=rng.uniform(0.4, 0.6, n)),
+            contacts_frame(id1, id2, d, f, s)) for s in range(frames)]
+    return out, y, id1, d, f
+
+
+@pytest.mark.parametrize("name, widths", [("gaussian", (0.5, 1.0, 2.5)), ("lucy", (1.0, 2.0)),
+                                          ("heaviside", (0.5, 1.5))])
+def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
+    """One accumulator for several widths: its sub-grid is the finest width's (h = w_min / 20),
+    its Simpson threshold the smallest. The finest width's fields equal its own pass to
+    roundoff; every width's density and contact stress equal the exact kernel sums (point sums,
+    line integrals along the branches) as closely as a pass of its own does, or closer."""
+    frames, y, id1, d, f = _random_frames()
+    kernels = [make_kernel(name, w) for w in widths]
+    bins = np.linspace(3, 13, 41)
+    shared = ProfileAccumulator(PLANE, kernels, 2, grid_lo=0, grid_hi=20)
+    assert shared.grid.spacing == pytest.approx(min(widths) / SUBGRID_PER_WIDTH)
+    for a, c in frames:
+        shared.add(a, c)
+    y0 = y - y[:40].mean()  # origin: the low-wall (type 2) centre line
+    y1 = y0[id1 - 1]
+    m = np.pi / 4  # atoms_frame's default mass
+    flowing = np.ones(len(y), bool)
+    flowing[:80] = False
+    for i, k in enumerate(kernels):
+        one = ProfileAccumulator(PLANE, k, 2, grid_lo=0, grid_hi=20)
+        for a, c in frames:
+            one.add(a, c)
+        (ms, es, _), (mo, eo, _) = shared.fields(bins, k), one.fields(bins)
+        if i == 0:  # the finest: the same deposits
+            for key in mo:
+                assert np.allclose(ms[key], mo[key], rtol=1e-9, atol=1e-12, equal_nan=True), key
+                assert np.allclose(es[key], eo[key], rtol=1e-9, atol=1e-12, equal_nan=True), key
+        rho = exact_point_sum(k, bins, y0[flowing], np.full(flowing.sum(), m)) / 10.0
+        seg = k.segment(bins[:, None], (y1 - d[:, 1])[None, :], y1[None, :])
+        syy = seg @ (f[:, 1] * d[:, 1]) / 10.0
+        err = {}
+        for tag, mean in (("shared", ms), ("own", mo)):
+            err[tag] = (np.abs(mean["rho"] - rho).max() / rho.max(),
+                        np.abs(mean["syy_contact"] - syy).max() / np.abs(syy).max())
+        # a pass of its own: the sub-grid's interpolation error (the box kernel's point
+        # deposits: its steps read through hats of width h, O(h))
+        bound = (0.05, 0.02) if name == "heaviside" else (1e-3, 3e-3)
+        assert err["own"][0] < bound[0] and err["own"][1] < bound[1], (k.width, err)
+        # the shared pass (a finer sub-grid for the wider kernels): no worse
+        for j in range(2):
+            assert err["shared"][j] <= 1.1 * err["own"][j] + 1e-12, (k.width, j, err)
+    with pytest.raises(ValueError, match="not one of this accumulator's kernels"):
+        shared.fields(bins, make_kernel(name, 1.7))
+
+
+@pytest.mark.parametrize("every, first", [(2, 0), (3, 2), (5, 1), (5, 4)])
+def test_restriction_equals_depositing_on_the_coarse_sub_grid(every, first):
+    """A wider kernel of a one-pass scan reads the deposits restricted onto every m-th node
+    (from node ``first``): exactly the deposits made on that coarser sub-grid (positions on it;
+    CDF deposits below it are clipped to its first node alike)."""
+    rng = np.random.default_rng(every)
+    fine = SubGrid(-1.3, 0.05, 401)
+    coarse = coarsened(fine, every, first)
+    assert coarse.spacing == pytest.approx(every * fine.spacing) and coarse.end >= fine.end
+    assert coarse.origin == pytest.approx(fine.nodes[first])
+    pos = np.concatenate([rng.uniform(coarse.origin, fine.end, 500), fine.nodes[first::7]])
+    w = rng.normal(size=(len(pos), 3))
+    for clip in (False, True):
+        got = restrict(fine.deposit(pos, w, clip=clip), every, first)
+        assert got.shape == (coarse.size, 3)
+        assert np.allclose(got, coarse.deposit(pos, w, clip=clip), rtol=0, atol=1e-12)
+    # below the coarse sub-grid: a clipped (CDF) deposit lands on its first node
+    low = np.array([fine.origin - 1.0, fine.nodes[max(first - 1, 0)]])
+    got = restrict(fine.deposit(low, np.ones((2, 1)), clip=True), every, first)
+    assert got[0, 0] == pytest.approx(2.0) and np.allclose(got[1:], 0.0)
