@@ -9,8 +9,9 @@ every row (but the MDAnalysis ones) is then timed for it too, interleaved with t
 routes check the coordinate classes by identity; a reader's frame layout is part of its version).
 ``--only``: time only the rows whose label contains SUBSTRING (e.g. ``--only "coarse-grain only"``;
 the MDAnalysis comparison is skipped unless it matches). The width-scan rows (``--only "width
-scan"``) time the current package only: a scan of w = 0.5, 1, 2 in one pass vs a pass per width.
-One BLAS thread: the goal is per core.
+scan"``) time the current package only: a scan of w = 0.5, 1, 2 in one pass vs a pass per width;
+so does ``deposit loops alone``: only the three compiled loops of each frame (the floor of the
+per-frame work), on frames in memory. One BLAS thread: the goal is per core.
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
@@ -202,6 +203,10 @@ def main():
                 lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts)), True)
         else:
             t_c = None
+        t_loops = None
+        if args.only is None or args.only in "deposit loops alone":
+            t_loops = deposit_loops(args, n, h, list(readers.iter_run_frames(
+                [d / "atoms.bin"], bin_contacts)))
         try:
             if args.only is not None and args.only not in "read text.gz atoms, MDAnalysis":
                 raise ImportError("left out by --only")
@@ -233,6 +238,45 @@ def main():
         if None not in (t_bb, t_bbcg):
             print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}; "
                   f"coarse-graining beyond the read / read {(t_bbcg - t_bb) / t_bb:.2f}")
+        if None not in (t_bb, t_loops):
+            print(f"all binary: the compiled deposit loops alone / read {t_loops / t_bb:.2f}")
+
+
+def deposit_loops(args, n, h, frames):
+    """The floor of the per-frame work: only the three compiled loops of a frame (contact id
+    check, grain + virial deposits, contact deposits), on frames in memory with their columns
+    already gathered, into one block; no Python around them, no end-of-window fields (current
+    package). Returns the seconds per frame."""
+    from coarsegrain import deposit
+
+    geo = profile_geometry("plane_shear")
+    acc = ProfileAccumulator(geo, make_kernel("gaussian", 1.0), 2, grid_lo=0, grid_hi=h)
+    acc.add(*frames[0])  # sets the layout (channels)
+    lay, grid = acc.layout, acc.grid
+    out = np.zeros((grid.size, lay.width))
+    prepared = []
+    for a, c in frames:
+        typ = np.ascontiguousarray(a.col("type"))
+        q = np.ascontiguousarray(a.col("y")) - a.col("y")[typ == 2].mean()
+        prepared.append((a, c, q, typ))
+    vir = ["vxx", "vxy", "vyy"]  # the virial channels' order (xx, xy, yy)
+    best = None
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        for a, c, q, typ in prepared:
+            rows, _ = deposit.contact_rows(a.col("id"), c.col("id1"), c.col("id2"))
+            deposit.scatter_grains_cartesian(
+                out, lay.sl_grains.start, lay.sl_virial.start, grid.origin, grid.spacing, 0.1, q,
+                typ, 1.0, a.col("mass"), a.col("radius"), [a.col("vx"), a.col("vy")],
+                a.col("omegaz"), [a.col(v) for v in vir], 0)
+            deposit.scatter_contacts_cartesian(
+                out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing, q[rows],
+                [c.col("dx"), c.col("dy")], [c.col("fx"), c.col("fy")], 1, acc.simpson_dy, 0.1)
+        dt = (time.perf_counter() - t0) / len(prepared)
+        best = dt if best is None else min(best, dt)
+    print(f"{'deposit loops alone (compiled, in memory, + contacts)':55s} {n / best / 1e6:7.2f} "
+          f"M particle-frames/s ({best * 1e3:6.2f} ms/frame)")
+    return best
 
 
 def width_scan(args, n, h, frames_iter, widths=(0.5, 1.0, 2.0)):

@@ -15,8 +15,9 @@ grid are dropped (psi = 0 on every bin there); CDF deposits are clipped to the e
 constant beyond them). Every deposit is multiplied by ``scale`` (1 / cross-section).
 
 Also here, compiled where numba is: the contact id check (:func:`contact_rows`), the one-pass
-column copy of a rows x columns table (:func:`gather_columns`) and the end-of-window node-major
-layout of the block sums (:func:`group_columns`).
+column copy of a rows x columns table (:func:`gather_columns`), the end-of-window node-major
+layout of the block sums (:func:`group_columns`) and their restriction onto a coarser sub-grid
+(:func:`restrict_columns`, a width scan's wider kernels).
 """
 
 from __future__ import annotations
@@ -360,6 +361,32 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
 # ------------------------------------------------------------------------------------- API
 if HAVE_NUMBA:  # pragma: no cover
     @numba.njit(cache=True, nogil=True)
+    def _nb_restrict(x, every, first, out):
+        """profile.restrict on (nodes, columns) arrays, one pass over x."""
+        inv = 1.0 / every
+        ncol = x.shape[1]
+        for k in range(x.shape[0]):
+            row = x[k]
+            if k < first:
+                dst = out[0]
+                for c in range(ncol):
+                    dst[c] += row[c]
+                continue
+            j = (k - first) // every
+            i = (k - first) - j * every
+            lo = out[j]
+            if i == 0:
+                for c in range(ncol):
+                    lo[c] += row[c]
+            else:
+                b = i * inv
+                a = 1.0 - b
+                hi = out[j + 1]
+                for c in range(ncol):
+                    lo[c] += a * row[c]
+                    hi[c] += b * row[c]
+
+    @numba.njit(cache=True, nogil=True)
     def _nb_gather_columns(table, idx, out):
         for i in range(table.shape[0]):
             row = table[i]
@@ -378,6 +405,16 @@ def gather_columns(table: np.ndarray, idx) -> np.ndarray:
         for j, i in enumerate(idx):
             out[j] = table[:, i]
     return out
+
+
+def restrict_columns(x: np.ndarray, every: int, first: int, out: np.ndarray) -> bool:
+    """Numba: out (coarse nodes, ...) += x (nodes, ...) restricted as profile.restrict, in one
+    compiled pass; returns False (nothing done) without numba."""
+    if not HAVE_NUMBA:
+        return False
+    _nb_restrict(_f64(x).reshape(x.shape[0], -1), int(every), int(first),
+                 out.reshape(out.shape[0], -1))
+    return True
 
 
 def _f64(a):

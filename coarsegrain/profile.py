@@ -110,6 +110,8 @@ def restrict(x: np.ndarray, every: int, first: int = 0) -> np.ndarray:
     if every == 1 and first == 0:
         return x
     out = np.zeros((-(-(x.shape[0] - 1 - first) // every) + 1,) + x.shape[1:])
+    if deposit.restrict_columns(x, every, first, out):  # compiled, one pass
+        return out
     out[0] += x[:first].sum(axis=0)
     for i in range(every):
         xi = x[first + i::every]

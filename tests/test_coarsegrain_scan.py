@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 from test_coarsegrain import PLANE, atoms_frame, contacts_frame, synthetic_run
 
+from coarsegrain import deposit
 from coarsegrain.cli import main
 from coarsegrain.kernels import make_kernel
 from coarsegrain.profile import (
@@ -155,11 +156,16 @@ def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
         shared.fields(bins, make_kernel(name, 1.7))
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("every, first", [(2, 0), (3, 2), (5, 1), (5, 4)])
-def test_restriction_equals_depositing_on_the_coarse_sub_grid(every, first):
+def test_restriction_equals_depositing_on_the_coarse_sub_grid(monkeypatch, every, first,
+                                                              backend):
     """A wider kernel of a one-pass scan reads the deposits restricted onto every m-th node
     (from node ``first``): exactly the deposits made on that coarser sub-grid (positions on it;
     CDF deposits below it are clipped to its first node alike)."""
+    if backend == "numba" and not deposit.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    monkeypatch.setattr(deposit, "HAVE_NUMBA", backend == "numba")
     rng = np.random.default_rng(every)
     fine = SubGrid(-1.3, 0.05, 401)
     coarse = coarsened(fine, every, first)
