@@ -194,7 +194,7 @@ def main():
                     lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), False)
         t_bbcg = rate("read + coarse-grain binary (+ binary contacts)",
                       lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), True)
-        if args.only is None or args.only in "width scan":
+        if args.only is None or args.only in SCAN_LABEL:
             width_scan(args, n, h, lambda: readers.iter_run_frames([d / "atoms.bin"],
                                                                    bin_contacts))
         if args.only is None or "in memory" in args.only or "coarse-grain only" in args.only:
@@ -204,7 +204,7 @@ def main():
         else:
             t_c = None
         t_loops = None
-        if args.only is None or args.only in "deposit loops alone":
+        if args.only is None or args.only in LOOPS_LABEL:
             t_loops = deposit_loops(args, n, h, list(readers.iter_run_frames(
                 [d / "atoms.bin"], bin_contacts)))
         try:
@@ -242,6 +242,11 @@ def main():
             print(f"all binary: the compiled deposit loops alone / read {t_loops / t_bb:.2f}")
 
 
+LOOPS_LABEL = "deposit loops alone (compiled, in memory, + contacts)"
+SCAN_WIDTHS = (0.5, 1.0, 2.0)
+SCAN_LABEL = f"width scan w = {', '.join(f'{w:g}' for w in SCAN_WIDTHS)} (all binary)"
+
+
 def deposit_loops(args, n, h, frames):
     """The floor of the per-frame work: only the three compiled loops of a frame (contact id
     check, grain + virial deposits, contact deposits), on frames in memory with their columns
@@ -274,12 +279,12 @@ def deposit_loops(args, n, h, frames):
                 [c.col("dx"), c.col("dy")], [c.col("fx"), c.col("fy")], 1, acc.simpson_dy, 0.1)
         dt = (time.perf_counter() - t0) / len(prepared)
         best = dt if best is None else min(best, dt)
-    print(f"{'deposit loops alone (compiled, in memory, + contacts)':55s} {n / best / 1e6:7.2f} "
+    print(f"{LOOPS_LABEL:55s} {n / best / 1e6:7.2f} "
           f"M particle-frames/s ({best * 1e3:6.2f} ms/frame)")
     return best
 
 
-def width_scan(args, n, h, frames_iter, widths=(0.5, 1.0, 2.0)):
+def width_scan(args, n, h, frames_iter, widths=SCAN_WIDTHS):
     """A width scan on the all-binary dumps (current package): every width from one pass over
     the frames (shared deposits, as ``scan-width``) vs a pass per width (read + coarse-grain
     each time), best of ``--repeat``, interleaved."""
@@ -308,7 +313,7 @@ def width_scan(args, n, h, frames_iter, widths=(0.5, 1.0, 2.0)):
         t2 = time.perf_counter()
         for tag, dt in (("one pass", t1 - t0), ("a pass per width", t2 - t1)):
             best[tag] = min(best.get(tag, dt), dt / count)
-    label = f"width scan w = {', '.join(f'{w:g}' for w in widths)} (all binary), "
+    label = SCAN_LABEL + ", "
     for tag, dt in best.items():
         print(f"{label + tag:55s} {n / dt / 1e6:7.2f} M particle-frames/s "
               f"({dt * 1e3:6.2f} ms/frame)")
