@@ -7,8 +7,8 @@ Pieces (composed as coordinates x kernel x fields, see docs/coarsegrain.md):
 """
 
 from .kernels import KERNELS, make_kernel
-from .pipeline import coarse_grain, write_fields
+from .pipeline import coarse_grain, coarse_grain_widths, write_fields
 from .readers import DumpError, iter_dump, iter_run_frames
 
-__all__ = ["KERNELS", "DumpError", "coarse_grain", "iter_dump", "iter_run_frames", "make_kernel",
-           "write_fields"]
+__all__ = ["KERNELS", "DumpError", "coarse_grain", "coarse_grain_widths", "iter_dump",
+           "iter_run_frames", "make_kernel", "write_fields"]
