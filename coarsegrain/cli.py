@@ -51,7 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output stem: writes <stem>_w<width>.csv/.json")
     g = sub.add_parser("grid", help="2D fields on a (flow x, gradient y) grid: .npz or .csv")
     _common(g)
-    g.add_argument("--width", type=float, default=1.0, help="kernel width in d (as profile)")
+    gw = g.add_mutually_exclusive_group()
+    gw.add_argument("--width", type=float, default=1.0, help="kernel width in d (as profile)")
+    gw.add_argument("--widths", type=float, nargs="+",
+                    help="a width scan from one read of the frames: writes <stem>_w<width>"
+                         "<suffix> (+ .json) per width and <stem>_summary.csv")
     g.add_argument("--bins-x", type=int, default=40, help="bins along the periodic flow axis")
     g.add_argument("--bins-y", type=int, default=40, help="bins across the gap")
     g.add_argument("--out", type=Path, required=True,
@@ -108,39 +112,68 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _grid(args, case) -> int:
-    from .grid2d import GRID_SUFFIXES, grid_fields, write_grid
+    from .grid2d import GRID_SUFFIXES, grid_fields_widths, write_grid
 
-    if Path(args.out).suffix not in GRID_SUFFIXES:  # before reading any frame
+    out = Path(args.out)
+    if out.suffix not in GRID_SUFFIXES:  # before reading any frame
         raise DumpError(f"--out {args.out}: must end in {' or '.join(GRID_SUFFIXES)}")
+    widths = args.widths or [args.width]
+    if len(set(widths)) != len(widths) or min(widths) <= 0:
+        raise DumpError(f"--widths {' '.join(map(str, widths))}: must be distinct and > 0")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        xc, yc, fields, meta = grid_fields(args.inputs, case, kernel=args.kernel,
-                                           width=args.width, bins_x=args.bins_x,
-                                           bins_y=args.bins_y, skip_time=args.skip,
-                                           skip_strain=args.skip_strain, dt=args.dt)
-    for c in caught:
-        print(f"coarsegrain: warning: {c.message}", file=sys.stderr)
-    out, js = write_grid(args.out, xc, yc, fields, meta, axes=tuple(meta["axes"]))
-    print(f"coarsegrain: wrote {out} ({len(xc)} x {len(yc)} bins, {meta['frames']} frames) "
-          f"and {js}", file=sys.stderr)
+        results = grid_fields_widths(args.inputs, case, kernel=args.kernel, widths=widths,
+                                     bins_x=args.bins_x, bins_y=args.bins_y,
+                                     skip_time=args.skip, skip_strain=args.skip_strain,
+                                     dt=args.dt, show_progress=not args.quiet)
+    for msg in dict.fromkeys(str(c.message) for c in caught):  # once each (per width)
+        print(f"coarsegrain: warning: {msg}", file=sys.stderr)
+    done = []
+    for w, (xc, yc, fields, meta, x_avg) in zip(widths, results, strict=True):
+        path = out if args.widths is None else out.with_name(f"{out.stem}_w{w:g}{out.suffix}")
+        path, js = write_grid(path, xc, yc, fields, meta, axes=tuple(meta["axes"]))
+        print(f"coarsegrain: wrote {path} ({len(xc)} x {len(yc)} bins, {meta['frames']} "
+              f"frames) and {js}", file=sys.stderr)
+        done.append((w, yc, x_avg, meta))
+    if args.widths is not None:
+        _grid_scan_summary(out, done)
     return 0
+
+
+def _grid_scan_summary(out: Path, done) -> None:
+    """<stem>_summary.csv for a grid width scan: interior means of the x-averaged fields."""
+    from .scan import grid_summary_columns, x_averaged_table
+
+    meta = done[0][3]
+    coord = meta["axes"][1]
+    tables = [x_averaged_table(coord, yc, x_avg) for _, yc, x_avg, _ in done]
+    columns = grid_summary_columns(meta["axes"], tables[0].columns)
+    margin = max(3.0, max(m["cutoff"] for _, _, _, m in done))
+    _report_scan(out.with_name(f"{out.stem}_summary.csv"), tables, [w for w, *_ in done], coord,
+                 tuple(meta["span_y"]), margin, columns, "x-averaged ")
 
 
 def _scan_summary(stem: Path, done) -> None:
     """<stem>_summary.csv: interior means per width; prints where they stop depending on w."""
+    from .scan import SUMMARY_COLUMNS
+
+    cg = done[0][2]["coarse_graining"]
+    margin = max(3.0, max(m["coarse_graining"]["cutoff"] for _, _, m in done))
+    _report_scan(stem.with_name(f"{stem.stem}_summary.csv"), [t for _, t, _ in done],
+                 [w for w, _, _ in done], cg["coordinate"], tuple(cg["span"]), margin,
+                 SUMMARY_COLUMNS, "")
+
+
+def _report_scan(out: Path, tables, widths, coord, span, margin, columns, what) -> None:
+    """Write the width summary of ``tables`` to ``out`` and print it with its plateau."""
     from .pipeline import _atomic_write
     from .scan import plateau_width, width_summary
 
-    widths = [w for w, _, _ in done]
-    cg = done[0][2]["coarse_graining"]
-    margin = max(3.0, max(m["coarse_graining"]["cutoff"] for _, _, m in done))
-    summary = width_summary([t for _, t, _ in done], widths, cg["coordinate"],
-                            tuple(cg["span"]), margin)
-    out = stem.with_name(f"{stem.stem}_summary.csv")
+    summary = width_summary(tables, widths, coord, span, margin, columns)
     _atomic_write(out, lambda f: summary.to_csv(f, index=False, float_format="%.8g"))
-    print(f"interior (>= {margin:g} d from the span ends) means per width, {out}:")
+    print(f"interior (>= {margin:g} d from the span ends) {what}means per width, {out}:")
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
-    plateau, per = plateau_width(summary)
+    plateau, per = plateau_width(summary, columns)
     cols = ", ".join(f"{c} {'-' if v is None else f'{v:g}'}" for c, v in per.items())
     if plateau is None:
         print(f"no plateau: the interior means still change by more than their errors "

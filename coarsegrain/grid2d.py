@@ -18,12 +18,17 @@ memory); the block length is 3 tau_int of the frames' grid totals (momentum, kin
 stress sums; :class:`.streams.FrameSeries`), every field is derived from each block's mean sums
 as from the window's, and ``<field>_err`` is the standard error over the blocks, as for the 1D
 profiles.
+
+A frame's points and weights do not depend on the kernel (:func:`grid_deposits`), so a width scan
+(:func:`grid_fields_widths`, ``grid --widths``) reads and prepares each frame once and sums it with
+every width's kernel.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -62,6 +67,76 @@ def kernel_matrix(kernel: Kernel, pos: np.ndarray, centres: np.ndarray,
                              shape=(n, nb))
 
 
+@dataclass
+class GridDeposits:
+    """One frame's points and weights, the same for every kernel: the flowing grains at (x, y)
+    with weight columns (n, m, vol, j_a, K_ab) and, with contacts, the branches' Gauss-Legendre
+    points (x, y, weights f_a d_b times the quadrature weight); ``scale`` 1 / the third axis's
+    length in 3D; ``period`` the flow axis's length. x from the box's low edge, y from the low
+    wall's centre line."""
+
+    x: np.ndarray
+    y: np.ndarray
+    weights: np.ndarray
+    contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    scale: float
+    period: float
+    source: object
+    step: int
+
+
+def grid_deposits(geometry: ProfileGeometry, dim: int, atoms: Frame,
+                  contacts: Frame | None) -> GridDeposits:
+    """The width-independent part of a frame's 2D kernel sums (:class:`GridDeposits`)."""
+    atoms.require(ATOM_COLUMNS_REQUIRED)
+    co = geometry.coords(dim)
+    ax_y, ax_x = co.gradient_axis, co.flow_axis
+    typ, radius = atoms.col("type"), atoms.col("radius")
+    qy = atoms.col("xyz"[ax_y])
+    shift, _, _ = geometry.edges(qy, typ, radius)
+    xbox = atoms.box[ax_x, 0]
+    flow = np.flatnonzero(typ == geometry.flowing_type)
+    if not flow.size:
+        raise DumpError(f"{atoms.source}: frame step {atoms.step}: no flowing grains")
+    x_all = atoms.col("xyz"[ax_x]) - xbox
+    y_all = qy - shift
+    r, m = radius[flow], atoms.col("mass")[flow]
+    vol = np.pi * r**2 if dim == 2 else 4.0 / 3.0 * np.pi * r**3
+    v = np.stack([atoms.col("v" + a)[flow] for a in "xyz"[:dim]], axis=1)
+    mv = m[:, None] * v
+    w = np.column_stack([np.ones_like(m), m, vol, mv,
+                         (mv[:, :, None] * v[:, None, :]).reshape(len(m), -1)])
+    points = None
+    if contacts is not None:
+        points = _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y)
+    scale = 1.0 if dim == 2 else 1.0 / float(atoms.lengths[3 - ax_x - ax_y])
+    return GridDeposits(x_all[flow], y_all[flow], w, points, scale,
+                        float(atoms.lengths[ax_x]), atoms.source, atoms.step)
+
+
+def _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y):
+    """(x, y, weights) of the branches' GAUSS_POINTS-point Gauss-Legendre nodes: grain 1 at s = 0,
+    grain 2 = grain 1 - d at s = 1; weights f_a d_b times the node's weight on [0, 1]."""
+    contacts.require(CONTACT_COLUMNS_REQUIRED)
+    ids = atoms.col("id").astype(np.int64)
+    lut = np.full(int(ids.max()) + 1, -1, dtype=np.int64)
+    lut[ids] = np.arange(len(ids))
+    id1 = contacts.col("id1").astype(np.int64)
+    if (id1 < 0).any() or (id1 >= len(lut)).any() or (lut[id1] < 0).any():
+        raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
+                        f"id that is not in {atoms.source}")
+    rows = lut[id1]
+    d = np.stack([contacts.col("d" + a) for a in "xyz"[:dim]], axis=1)
+    f = np.stack([contacts.col("f" + a) for a in "xyz"[:dim]], axis=1)
+    fd = (f[:, :, None] * d[:, None, :]).reshape(len(d), -1)
+    s, gw = np.polynomial.legendre.leggauss(GAUSS_POINTS)
+    s, gw = 0.5 * (s + 1.0), 0.5 * gw
+    xs = (x_all[rows][None, :] - s[:, None] * d[None, :, ax_x]).ravel()
+    ys = (y_all[rows][None, :] - s[:, None] * d[None, :, ax_y]).ravel()
+    ws = (gw[:, None, None] * fd[None, :, :]).reshape(-1, fd.shape[1])
+    return xs, ys, ws
+
+
 class GridAccumulator:
     """Block sums of per-frame 2D kernel sums; :meth:`fields` gives the window-mean fields and
     their block standard errors (``<field>_err``); ``block_info`` says how they were blocked."""
@@ -72,7 +147,6 @@ class GridAccumulator:
         if co.name != "cartesian":
             raise ValueError(f"geometry {geometry.name!r}: 2D grids need Cartesian coordinates")
         self.geo, self.kernel, self.dim, self.co = geometry, kernel, dim, co
-        self.ax_y, self.ax_x = co.gradient_axis, co.flow_axis  # grid (x = flow, y = gradient)
         self.xc, self.yc = np.asarray(xc, float), np.asarray(yc, float)
         self.comps = co.components(dim)
         self.names = ["n", "m", "vol"] + [f"j{a}" for a in self.comps] + \
@@ -81,6 +155,7 @@ class GridAccumulator:
         self.sums = BlockSums()
         self.series = FrameSeries()  # per-frame grid totals, for the block length
         self.block_info: dict = {}
+        self.x_averages: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.have_contacts = None
         self.period = None
 
@@ -101,75 +176,40 @@ class GridAccumulator:
         return out.reshape(len(self.xc), nch, ny).transpose(0, 2, 1)
 
     def add(self, atoms: Frame, contacts: Frame | None) -> None:
-        atoms.require(ATOM_COLUMNS_REQUIRED)
-        g, dim, kern = self.geo, self.dim, self.kernel
+        self.add_deposits(grid_deposits(self.geo, self.dim, atoms, contacts))
+
+    def add_deposits(self, dep: GridDeposits) -> None:
+        """Add one frame's kernel sums (its width-independent points and weights ``dep``)."""
+        kern = self.kernel
         if self.have_contacts is None:
-            self.have_contacts = contacts is not None
-            self.period = float(atoms.lengths[self.ax_x])
+            self.have_contacts = dep.contacts is not None
+            self.period = dep.period
             if kern.cutoff >= self.period / 2:
-                raise DumpError(f"{atoms.source}: frame step {atoms.step}: kernel support "
+                raise DumpError(f"{dep.source}: frame step {dep.step}: kernel support "
                                 f"{kern.cutoff:g} >= half the periodic length {self.period:g}")
-        elif (contacts is not None) != self.have_contacts:
-            raise DumpError(f"{atoms.source}: frame step {atoms.step}: contact frames for some "
+        elif (dep.contacts is not None) != self.have_contacts:
+            raise DumpError(f"{dep.source}: frame step {dep.step}: contact frames for some "
                             "atom frames only")
-        typ, radius = atoms.col("type"), atoms.col("radius")
-        qy = atoms.col("xyz"[self.ax_y])
-        shift, _, _ = g.edges(qy, typ, radius)
-        xbox = atoms.box[self.ax_x, 0]
-        flow = np.flatnonzero(typ == g.flowing_type)
-        if not flow.size:
-            raise DumpError(f"{atoms.source}: frame step {atoms.step}: no flowing grains")
-        x = atoms.col("xyz"[self.ax_x])[flow] - xbox
-        y = qy[flow] - shift
-        r, m = radius[flow], atoms.col("mass")[flow]
-        vol = np.pi * r**2 if dim == 2 else 4.0 / 3.0 * np.pi * r**3
-        v = np.stack([atoms.col("v" + a)[flow] for a in "xyz"[:dim]], axis=1)
-        mv = m[:, None] * v
-        w = np.column_stack([np.ones_like(m), m, vol, mv,
-                             (mv[:, :, None] * v[:, None, :]).reshape(len(m), -1)])
-        px = kernel_matrix(kern, x, self.xc, self.period)
-        py = kernel_matrix(kern, y, self.yc)
-        sums = self._sums(px, py, w)
-        if contacts is not None:
-            sums = np.concatenate([sums, self._contacts(atoms, contacts, qy - shift, xbox)],
+        sums = self._sums(kernel_matrix(kern, dep.x, self.xc, self.period),
+                          kernel_matrix(kern, dep.y, self.yc), dep.weights)
+        if dep.contacts is not None:
+            cx, cy, cw = dep.contacts
+            sums = np.concatenate([sums, self._sums(kernel_matrix(kern, cx, self.xc, self.period),
+                                                    kernel_matrix(kern, cy, self.yc), cw)],
                                   axis=2)
-        scale = 1.0 if dim == 2 else 1.0 / float(atoms.lengths[3 - self.ax_x - self.ax_y])
-        sums *= scale
+        sums *= dep.scale
         self.sums.add(sums)
         # the frame's grid totals past n, m, vol (fixed by the grain count): momentum, K, contacts
         self.series.append(sums.sum(axis=(0, 1))[3:])
-
-    def _contacts(self, atoms, contacts, y_all, xbox):
-        contacts.require(CONTACT_COLUMNS_REQUIRED)
-        dim = self.dim
-        ids = atoms.col("id").astype(np.int64)
-        lut = np.full(int(ids.max()) + 1, -1, dtype=np.int64)
-        lut[ids] = np.arange(len(ids))
-        id1 = contacts.col("id1").astype(np.int64)
-        if (id1 < 0).any() or (id1 >= len(lut)).any() or (lut[id1] < 0).any():
-            raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
-                            f"id that is not in {atoms.source}")
-        rows = lut[id1]
-        d = np.stack([contacts.col("d" + a) for a in "xyz"[:dim]], axis=1)
-        f = np.stack([contacts.col("f" + a) for a in "xyz"[:dim]], axis=1)
-        fd = (f[:, :, None] * d[:, None, :]).reshape(len(d), -1)
-        x1 = atoms.col("xyz"[self.ax_x])[rows] - xbox
-        y1 = y_all[rows]
-        s, gw = np.polynomial.legendre.leggauss(GAUSS_POINTS)
-        s, gw = 0.5 * (s + 1.0), 0.5 * gw  # on [0, 1]: point x1 - s d (s = 1: grain 2)
-        xs = (x1[None, :] - s[:, None] * d[None, :, self.ax_x]).ravel()
-        ys = (y1[None, :] - s[:, None] * d[None, :, self.ax_y]).ravel()
-        ws = (gw[:, None, None] * fd[None, :, :]).reshape(-1, fd.shape[1])
-        px = kernel_matrix(self.kernel, xs, self.xc, self.period)
-        py = kernel_matrix(self.kernel, ys, self.yc)
-        return self._sums(px, py, ws)
 
     @property
     def frames(self) -> int:
         return self.sums.frames
 
     def fields(self) -> dict[str, np.ndarray]:
-        """Window-mean fields, each (bins_x, bins_y), and their block errors ``<field>_err``."""
+        """Window-mean fields, each (bins_x, bins_y), and their block errors ``<field>_err``;
+        also sets ``x_averages``: per field its mean over x (bins_y,) and the standard error of
+        that mean over the blocks (the x-averaged profile's own error, smaller than a bin's)."""
         if not self.frames:
             raise DumpError("no frames in the averaging window")
         length, tau, enough = self.series.block_length(self.frames)
@@ -180,9 +220,17 @@ class GridAccumulator:
         blocks = self.sums.block_means(length)
         out = self._derive(self.sums.mean())
         per_block = [self._derive(b) for b in blocks]
+        self.x_averages = {}  # name -> (x-mean (bins_y,), its standard error over the blocks)
         for name in list(out):
-            out[f"{name}_err"] = (standard_error(np.stack([b[name] for b in per_block]))
-                                  if per_block else np.full_like(out[name], np.nan))
+            stacked = np.stack([b[name] for b in per_block]) if per_block else None
+            out[f"{name}_err"] = (standard_error(stacked) if per_block
+                                  else np.full_like(out[name], np.nan))
+            with warnings.catch_warnings():  # y rows without grains: NaN, silently
+                warnings.simplefilter("ignore", RuntimeWarning)
+                self.x_averages[name] = (
+                    np.nanmean(out[name], axis=0),
+                    standard_error(np.nanmean(stacked, axis=1)) if per_block
+                    else np.full(len(self.yc), np.nan))
         self.block_info = {"tau_int_frames": tau, "blocks": len(blocks),
                            "block_frames": max(length, self.sums.block_len)}
         return out
@@ -220,52 +268,84 @@ def grid_fields(inputs, case: dict, *, kernel: str = "gaussian", width: float = 
     x bins cover the periodic box length [0, L); y bins the span [0, H] of the first frame (y
     from the low-wall centre line, H the high-wall centre line; the box without walls).
     """
+    return grid_fields_widths(inputs, case, kernel=kernel, widths=[width], bins_x=bins_x,
+                              bins_y=bins_y, skip_time=skip_time, skip_strain=skip_strain,
+                              dt=dt)[0][:4]
+
+
+def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
+                       widths=(1.0,), bins_x: int = 40, bins_y: int = 40,
+                       skip_time: float | None = None, skip_strain: float | None = None,
+                       dt: float | None = None, show_progress: bool = False):
+    """:func:`grid_fields` for several kernel widths from one pass over the frames: each frame is
+    read and its points and weights (:func:`grid_deposits`) made once, then summed with every
+    width's kernel on the same bins. A list of (x centres, y centres, fields, metadata,
+    x-averaged profiles :attr:`GridAccumulator.x_averages`), one per width in the order given."""
     from pathlib import Path
 
     from .geometry import profile_geometry
     from .kernels import make_kernel
-    from .pipeline import _gather, make_window, read_manifest
+    from .pipeline import _gather, _name_step_in, make_window, read_manifest
+    from .profile import progress
     from .readers import iter_dump, iter_run_frames
 
     if bins_x < 2 or bins_y < 2:
         raise DumpError(f"--bins-x {bins_x} --bins-y {bins_y}: need at least 2 bins each")
+    widths = [float(w) for w in widths]
+    if not widths or len(set(widths)) != len(widths) or min(widths) <= 0:
+        raise DumpError(f"widths {widths}: need one or more, distinct and > 0")
     geo = profile_geometry(case["geometry"])
     dim = int(case.get("dimension", 2))
-    kern = make_kernel(kernel, width)
+    co = geo.coords(dim)
+    if co.name != "cartesian":
+        raise DumpError(f"geometry {geo.name}: 2D grids need Cartesian coordinates")
+    kerns = [make_kernel(kernel, w) for w in widths]
     atom_files, contact_files, run_dir = _gather([Path(p) for p in inputs])
     manifest = None
     if run_dir is not None and (run_dir / "manifest.json").is_file():
         manifest = read_manifest(run_dir / "manifest.json")
     first = next(iter(iter_dump(atom_files[0], keep=lambda s: False)))
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
-    acc = None
+    accs, span = None, None
+    total = None
+    if show_progress and len(atom_files) > 1:
+        total = sum(1 for p in atom_files if _name_step_in(p, window))
+    done = 0
     for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window):
-        if acc is None:
-            co = geo.coords(dim)
-            if co.name != "cartesian":
-                raise DumpError(f"{atoms.source}: geometry {geo.name}: 2D grids need Cartesian "
-                                "coordinates")
+        if accs is None:
             q = atoms.col("xyz"[co.gradient_axis])
             shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))
             if hi is None:
                 lo, hi = atoms.box[co.gradient_axis] - shift
+            span = (float(lo), float(hi))
             length = float(atoms.lengths[co.flow_axis])
             xc = (np.arange(bins_x) + 0.5) * length / bins_x
             yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
-            acc = GridAccumulator(geo, kern, dim, xc, yc)
-        acc.add(atoms, contacts)
-    if acc is None:
+            accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
+        dep = grid_deposits(geo, dim, atoms, contacts)
+        for acc in accs:
+            acc.add_deposits(dep)
+        done += 1
+        if total and (done % max(1, total // 20) == 0 or done == total):
+            progress(done, total)
+    if accs is None:
         raise DumpError(f"no frames between steps {window.start_step} and {window.end_step} "
                         f"in {atom_files[0].parent}")
-    co = geo.coords(dim)
-    meta = {"case": case.get("name"), "kernel": kern.name, "width": kern.width,
-            "product_kernel": "psi(x) psi(y), x periodic", "frames": acc.frames,
-            "axes": [co.labels[co.flow_axis], co.labels[co.gradient_axis]],
-            "bins": [bins_x, bins_y], "contact_quadrature_points": GAUSS_POINTS,
-            "stress_source": "contact" if acc.have_contacts else None}
-    fields = acc.fields()
-    meta.update(acc.block_info)
-    return acc.xc, acc.yc, fields, meta
+    out = []
+    for kern, acc in zip(kerns, accs, strict=True):
+        meta = {"case": case.get("name"), "kernel": kern.name, "width": kern.width,
+                "cutoff": kern.cutoff, "product_kernel": "psi(x) psi(y), x periodic",
+                "frames": acc.frames, "axes": [co.labels[co.flow_axis],
+                                               co.labels[co.gradient_axis]],
+                "bins": [bins_x, bins_y], "span_y": list(span),
+                "contact_quadrature_points": GAUSS_POINTS,
+                "stress_source": "contact" if acc.have_contacts else None}
+        if len(widths) > 1:
+            meta["one_pass_widths"] = widths
+        fields = acc.fields()
+        meta.update(acc.block_info)
+        out.append((acc.xc, acc.yc, fields, meta, acc.x_averages))
+    return out
 
 
 def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):

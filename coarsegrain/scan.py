@@ -59,3 +59,20 @@ def plateau_width(summary: pd.DataFrame, columns=SUMMARY_COLUMNS) -> tuple[float
     if not per or any(v is None for v in per.values()):
         return None, per
     return max(per.values()), per
+
+
+def x_averaged_table(coord: str, yc: np.ndarray,
+                     x_averages: dict[str, tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:
+    """A 2D grid's x-averaged profiles (:attr:`.grid2d.GridAccumulator.x_averages`) as a table
+    like the 1D profiles': ``coord``, ``<field>``, ``<field>_err``."""
+    cols = {coord: np.asarray(yc, float)}
+    for name, (mean, err) in x_averages.items():
+        cols[name], cols[f"{name}_err"] = mean, err
+    return pd.DataFrame(cols)
+
+
+def grid_summary_columns(axes: list[str], available) -> tuple[str, ...]:
+    """Summary columns of a grid scan (the grid has no rate, mu or I): phi, the flow velocity,
+    p and the shear stress s<flow><gradient>, those present."""
+    fx, gy = axes
+    return tuple(c for c in ("phi", f"v{fx}", "p", f"s{fx}{gy}") if c in set(available))

@@ -187,3 +187,86 @@ def test_grid_errors_match_the_frame_scatter_of_independent_frames():
     print("rho_err / direct:", ratio.mean().round(3), "blocks", acc.block_info)
     assert 0.85 < ratio.mean() < 1.15
     assert np.allclose(out["rho"], np.mean(single, axis=0), rtol=1e-12)
+
+
+def test_grid_x_average_errors_are_the_scatter_of_the_block_x_means():
+    """x_averages: the x-mean of each field and the standard error of the blocks' x-means (each
+    block from its own accumulator), smaller than a single bin's error (bins average out)."""
+    k = make_kernel("gaussian", 1.0)
+    xc = (np.arange(10) + 0.5) * LX / 10
+    yc = np.linspace(3, 17, 15)
+    frames = _frames(40)
+    acc = GridAccumulator(PLANE, k, 2, xc, yc)
+    for f in frames:
+        acc.add(f, None)
+    out = acc.fields()
+    length, nb = acc.block_info["block_frames"], acc.block_info["blocks"]
+    block_x_means = {"rho": [], "vx": []}
+    for b in range(nb):
+        one = GridAccumulator(PLANE, k, 2, xc, yc)
+        for f in frames[b * length:(b + 1) * length]:
+            one.add(f, None)
+        with pytest.warns(UserWarning, match="fewer than 5 blocks"):
+            fb = one.fields()
+        for name in block_x_means:
+            block_x_means[name].append(fb[name].mean(axis=0))
+    for name, means in block_x_means.items():
+        mean, err = acc.x_averages[name]
+        assert np.allclose(mean, out[name].mean(axis=0), rtol=1e-12), name
+        expected = np.std(means, axis=0, ddof=1) / np.sqrt(nb)
+        assert np.allclose(err, expected, rtol=1e-10, atol=1e-15), name
+        # 10 bins over LX = 10 with w = 1: the x-mean's error is well below a bin's
+        assert np.median(err / out[f"{name}_err"].mean(axis=0)) < 0.7, name
+
+
+def test_grid_width_scan_in_one_pass_equals_a_run_per_width(tmp_path):
+    """One read of the frames for several widths: every width's fields are those of its own
+    run (the shared points and weights do not mix the kernels)."""
+    from coarsegrain.grid2d import grid_fields, grid_fields_widths
+
+    run = synthetic_run(tmp_path, steps=(100, 200, 300, 400, 500, 600))
+    case = {"name": "synth", "geometry": "plane_shear", "dimension": 2,
+            "domain": {"H": 10}, "loading": {"pressure": 1.0, "wall_velocity": 1.0}}
+    widths = [0.6, 1.0, 1.4]
+    with pytest.warns(UserWarning):
+        scan = grid_fields_widths([run], case, widths=widths, bins_x=6, bins_y=12)
+    for w, (xc, yc, fields, meta, x_avg) in zip(widths, scan, strict=True):
+        with pytest.warns(UserWarning):
+            xc1, yc1, own, meta1 = grid_fields([run], case, width=w, bins_x=6, bins_y=12)
+        assert np.array_equal(xc, xc1) and np.array_equal(yc, yc1)
+        assert set(fields) == set(own) and "sxy" in fields
+        for name in fields:
+            assert np.array_equal(fields[name], own[name], equal_nan=True), (w, name)
+        assert meta["width"] == w and meta["one_pass_widths"] == widths
+        assert np.allclose(x_avg["rho"][0], fields["rho"].mean(axis=0), rtol=1e-12)
+        assert "one_pass_widths" not in meta1
+    # the kernels do differ: the narrowest and the widest density differ somewhere
+    assert np.abs(scan[0][2]["rho"] - scan[-1][2]["rho"]).max() > 1e-3
+
+
+def test_cli_grid_width_scan_writes_each_width_and_the_summary(tmp_path, capsys):
+    import json
+
+    run = synthetic_run(tmp_path, steps=(100, 200, 300, 400, 500, 600))
+    out = tmp_path / "g" / "grid.csv"
+    assert main(["grid", str(run), "--bins-x", "6", "--bins-y", "12", "--widths", "0.5", "1",
+                 "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "stop depending on w" in text or "no plateau" in text
+    summary = pd.read_csv(tmp_path / "g" / "grid_summary.csv")
+    assert list(summary["width"]) == [0.5, 1.0]
+    assert {"phi", "phi_err", "vx", "p", "sxy", "bins"} <= set(summary.columns)
+    meta = json.loads((tmp_path / "g" / "grid_w1.json").read_text())
+    assert meta["one_pass_widths"] == [0.5, 1.0] and meta["span_y"] == [0.0, 10.0]
+    t = pd.read_csv(tmp_path / "g" / "grid_w1.csv")  # long format: x-mean by hand
+    margin = 3.0  # max(3 d, the widest cutoff 3 w = 3)
+    prof = t.groupby("y")["phi"].mean()
+    inner = prof[(prof.index >= margin) & (prof.index <= 10 - margin)]
+    assert summary["bins"].iloc[1] == len(inner) > 0
+    assert summary["phi"].iloc[1] == pytest.approx(inner.mean(), rel=1e-7)
+    assert not (tmp_path / "g" / "grid.csv").exists()
+    capsys.readouterr()
+    assert main(["grid", str(run), "--widths", "1", "1", "--out", str(out)]) == 2
+    assert "distinct" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # --width and --widths together: argparse refuses
+        main(["grid", str(run), "--width", "1", "--widths", "1", "2", "--out", str(out)])
