@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .deposit import GAUSS_S
+
 
 class Cartesian:
     name = "cartesian"
@@ -63,7 +65,8 @@ class CartesianFrame:
         return t
 
     def contacts(self, q1: np.ndarray, rows1, d: np.ndarray, f: np.ndarray):
-        """(q at grain 1, q at grain 2, q at the branch midpoint, f_a d_b (n, dim, dim))."""
+        """(q at grain 1, q at grain 2, q at the branch's two Gauss-Legendre nodes s =
+        deposit.GAUSS_S (q1 - s dq), f_a d_b (n, dim, dim))."""
         dq = d[:, self.c.gradient_axis]
-        q2 = q1 - dq
-        return q1, q2, q1 - 0.5 * dq, f[:, :, None] * d[:, None, :]
+        sa, sb = GAUSS_S
+        return q1, q1 - dq, q1 - sa * dq, q1 - sb * dq, f[:, :, None] * d[:, None, :]

@@ -9,13 +9,16 @@ exact for a rigid rotation (v_t = Omega r gives gamma_dot = 0).
 
 Contacts (approximation, docs/coarsegrain.md): f (x) d is projected onto the polar basis at the
 branch midpoint; the line integral is taken in r from r(x2) to r(x1), through the kernel's CDF
-with r linear in s for long branches (|dr| >= w/2), by Simpson's rule at the true r(0), r(1/2),
-r(1) for short ones. The basis turns by |d|/r along a branch, so the error is O((d/r)^2).
+with r linear in s for long branches (|dr| >= w/2), by 2-point Gauss-Legendre at the true r(s)
+of its two nodes for short ones. The basis turns by |d|/r along a branch, so the error is
+O((d/r)^2).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .deposit import GAUSS_S
 
 
 class Cylindrical:
@@ -84,11 +87,14 @@ class CylindricalFrame:
         return _rotate_tensor(t, self.cos[rows], self.sin[rows])
 
     def contacts(self, q1: np.ndarray, rows1, d: np.ndarray, f: np.ndarray):
+        """(r at grain 1, at grain 2, at the Gauss-Legendre nodes s = deposit.GAUSS_S of the
+        branch p1 - s d, f_a d_b in the polar basis of the branch midpoint)."""
         p1 = self.p[rows1]
-        pm = p1 - 0.5 * d[:, :2]
-        p2 = p1 - d[:, :2]
-        qm = np.hypot(pm[:, 0], pm[:, 1])
-        q2 = np.hypot(p2[:, 0], p2[:, 1])
-        cos, sin = pm[:, 0] / qm, pm[:, 1] / qm
+        sa, sb = GAUSS_S
+        pm, p2 = p1 - 0.5 * d[:, :2], p1 - d[:, :2]
+        pa, pb = p1 - sa * d[:, :2], p1 - sb * d[:, :2]
+        rm = np.hypot(pm[:, 0], pm[:, 1])
+        cos, sin = pm[:, 0] / rm, pm[:, 1] / rm
         fl, dl = _rotate(f, cos, sin), _rotate(d, cos, sin)
-        return q1, q2, qm, fl[:, :, None] * dl[:, None, :]
+        return (q1, np.hypot(p2[:, 0], p2[:, 1]), np.hypot(pa[:, 0], pa[:, 1]),
+                np.hypot(pb[:, 0], pb[:, 1]), fl[:, :, None] * dl[:, None, :])

@@ -4,8 +4,9 @@ Two interchangeable back ends with the same arithmetic (results agree to roundof
 tests/test_coarsegrain.py::test_deposit_backends_agree):
 
 * numba (used when ``import numba`` works): one compiled loop per call that adds straight into
-  the frame's block-sum rows, no temporaries; contacts in ONE fused loop (Simpson's three point
-  deposits for short segments, the two CDF deposits for long ones, all channels at once);
+  the frame's block-sum rows, no temporaries; contacts in ONE fused loop (two point deposits
+  per contact, all channels at once: the 2-point Gauss-Legendre nodes of a short segment or the
+  two CDF deposits of a long one, chosen without a branch);
 * numpy (fallback, or ``COARSEGRAIN_NUMPY=1``): a sparse (rows x nodes) CSR with two entries per
   row, transposed, times the (rows x channels) weights (an O(N) scatter-add, no sort).
 
@@ -36,6 +37,11 @@ except ImportError:  # pragma: no cover
 
 HAVE_NUMBA = numba is not None
 
+# 2-point Gauss-Legendre on the branch s in [0, 1] (s = 0 at grain 1, q(s) = q1 - s dq): nodes
+# 1/2 -+ 1/(2 sqrt 3), weights 1/2 each; exact for cubics in s, like Simpson's rule, with 2/3 of
+# its error term and two point deposits instead of three
+GAUSS_S = (0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0))
+
 
 # ------------------------------------------------------------------------------------- numpy
 def _np_scatter(out, col, origin, inv_h, pos, weights, scale, clip):
@@ -59,13 +65,13 @@ def _np_scatter(out, col, origin, inv_h, pos, weights, scale, clip):
     out[:, col:col + weights.shape[1]] += interp.T @ weights
 
 
-def _np_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qm, fd, thresh, scale):
+def _np_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qa, qb, fd, thresh, scale):
     dq = q1 - q2
     short = np.abs(dq) < thresh
-    # Simpson's rule on short segments: weights 1/6, 4/6, 1/6 at q2, midpoint, q1
-    qs = fd[short] * (1.0 / 6.0)
-    _np_scatter(out, cpt, origin, inv_h, np.concatenate([q2[short], qm[short], q1[short]]),
-                np.concatenate([qs, 4.0 * qs, qs]), scale, False)
+    # 2-point Gauss-Legendre on short segments: weight 1/2 at each node qa, qb
+    qs = fd[short] * 0.5
+    _np_scatter(out, cpt, origin, inv_h, np.concatenate([qa[short], qb[short]]),
+                np.concatenate([qs, qs]), scale, False)
     # CDF route on long segments: +fd/dq at q2, -fd/dq at q1
     long_ = ~short
     ql = fd[long_] / dq[long_, None]
@@ -107,28 +113,18 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         for i in range(pos.shape[0]):
             _nb_point(out, col, origin, inv_h, pos[i], w, i, scale, clip)
 
-    @numba.njit(cache=True, nogil=True)
-    def _nb_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qm, fd, thresh, scale):
-        # Simpson: (fd / 6) at q2 and q1, 4 (fd / 6) at qm; CDF: +-(fd / dq) at q2, q1
-        sixth = scale * (1.0 / 6.0)
-        for i in range(q1.shape[0]):
-            dq = q1[i] - q2[i]
-            if abs(dq) < thresh:
-                _nb_point(out, cpt, origin, inv_h, q2[i], fd, i, sixth, False)
-                _nb_point(out, cpt, origin, inv_h, qm[i], fd, i, 4.0 * sixth, False)
-                _nb_point(out, cpt, origin, inv_h, q1[i], fd, i, sixth, False)
-            else:
-                _nb_point(out, ccdf, origin, inv_h, q2[i], fd, i, scale / dq, True)
-                _nb_point(out, ccdf, origin, inv_h, q1[i], fd, i, -scale / dq, True)
-
-
     @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_point_t(out, col, origin, inv_h, y, fd, factor, clip):
-        """_nb_point for a tuple ``fd`` (its length is known at compile time: the channel loop
-        is unrolled and kept in registers)."""
-        k, frac = _nb_node(out.shape[0], origin, inv_h, y, clip)
-        if k < 0:
-            return
+    def _nb_point_sel(out, col, origin, inv_h, y, fd, factor, clip):
+        """Add factor * fd (tuple) at y (linear split) into out[:, col:], without a branch on the
+        data: off the grid, y goes to its end node with factor 0 (point) or factor (clip)."""
+        size = out.shape[0]
+        top = size - 1.0
+        t = (y - origin) * inv_h
+        inside = t >= 0.0 and t <= top
+        tc = t if inside else (0.0 if t < 0.0 else top)  # NaN: top, factor 0 or NaN
+        factor = factor if (inside or clip) else 0.0
+        k = min(int(tc), size - 2)
+        frac = tc - k
         a = (1.0 - frac) * factor
         b = frac * factor
         for c in range(len(fd)):
@@ -136,27 +132,35 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             out[k + 1, col + c] += b * fd[c]
 
     @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_segment(out, cpt, ccdf, origin, inv_h, y1, dq, fd, thresh, scale, sixth):
-        """One contact segment q2 = y1 - dq -> y1 of weights ``fd`` (tuple): Simpson point
-        deposits (short) or the two CDF deposits (long), as _nb_contacts."""
-        y2 = y1 - dq
-        if abs(y1 - y2) < thresh:
-            _nb_point_t(out, cpt, origin, inv_h, y2, fd, sixth, False)
-            _nb_point_t(out, cpt, origin, inv_h, y1 - 0.5 * dq, fd, 4.0 * sixth, False)
-            _nb_point_t(out, cpt, origin, inv_h, y1, fd, sixth, False)
-        else:
-            dd = y1 - y2
-            _nb_point_t(out, ccdf, origin, inv_h, y2, fd, scale / dd, True)
-            _nb_point_t(out, ccdf, origin, inv_h, y1, fd, -scale / dd, True)
+    def _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y2, ya, yb, fd, thresh, scale):
+        """One contact segment y2 -> y1 of weights ``fd`` (tuple): (fd / 2) at the Gauss nodes ya,
+        yb into the point columns if |y1 - y2| < thresh, else +-fd / (y1 - y2) at y2, y1 into the
+        CDF columns (clipped). Both routes are two deposits: the choice is a select, not a
+        branch (the routes alternate at random along the contacts: a branch mispredicts)."""
+        dd = y1 - y2
+        short = abs(dd) < thresh
+        col = cpt if short else ccdf
+        pa = ya if short else y2
+        pb = yb if short else y1
+        fa = 0.5 * scale if short else scale / dd
+        fb = 0.5 * scale if short else -scale / dd
+        _nb_point_sel(out, col, origin, inv_h, pa, fd, fa, not short)
+        _nb_point_sel(out, col, origin, inv_h, pb, fd, fb, not short)
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qa, qb, fd, thresh, scale):
+        for i in range(q1.shape[0]):
+            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], q2[i], qa[i], qb[i], fd[i],
+                        thresh, scale)
 
     @numba.njit(cache=True, nogil=True)
     def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
                                 sums):
         """As _nb_contacts for a box-axis coordinate of a 2D frame, from the branch d and force f
-        columns (tuples of 1D arrays): dq = d_axis, q2 = q1 - dq, qm = q1 - dq / 2,
+        columns (tuples of 1D arrays): dq = d_axis, q2 = q1 - dq, Gauss nodes q1 - s dq,
         fd_ab = f_a d_b (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to
         ``sums``."""
-        sixth = scale * (1.0 / 6.0)
+        sa, sb = GAUSS_S
         d0, d1, f0, f1, dq_ = d[0], d[1], f[0], f[1], d[axis]
         s0 = s1 = s2 = s3 = 0.0  # sum_c f_a d_b, sequential over the contacts
         for i in range(q1.shape[0]):
@@ -165,7 +169,9 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             s1 += fd[1]
             s2 += fd[2]
             s3 += fd[3]
-            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
+            y1, dq = q1[i], dq_[i]
+            _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
+                        fd, thresh, scale)
         sums[0] += s0
         sums[1] += s1
         sums[2] += s2
@@ -175,7 +181,7 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
     def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
                                 sums):
         """_nb_contacts_cartesian2 for 3D frames (nine channels f_a d_b)."""
-        sixth = scale * (1.0 / 6.0)
+        sa, sb = GAUSS_S
         acc = np.zeros(9)  # sum_c f_a d_b, sequential over the contacts
         d0, d1, d2, f0, f1, f2, dq_ = d[0], d[1], d[2], f[0], f[1], f[2], d[axis]
         for i in range(q1.shape[0]):
@@ -184,7 +190,9 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                   f2[i] * d0[i], f2[i] * d1[i], f2[i] * d2[i])
             for c in range(9):
                 acc[c] += fd[c]
-            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], dq_[i], fd, thresh, scale, sixth)
+            y1, dq = q1[i], dq_[i]
+            _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
+                        fd, thresh, scale)
         for c in range(9):
             sums[c] += acc[c]
 
@@ -442,19 +450,20 @@ def scatter(out, col, origin, spacing, pos, weights, scale=1.0, clip=False, back
         _np_scatter(out, col, origin, inv_h, pos, weights, scale, clip)
 
 
-def scatter_contacts(out, col_point, col_cdf, origin, spacing, q1, q2, qm, fd, thresh,
+def scatter_contacts(out, col_point, col_cdf, origin, spacing, q1, q2, qa, qb, fd, thresh,
                      scale=1.0, backend=None):
-    """Contact-segment deposits of f_a d_b (``fd``: contacts x channels) from q2 to q1: Simpson
-    point deposits (1/6, 4/6, 1/6 at q2, qm, q1) into out[:, col_point:] for |q1 - q2| < thresh,
-    else +fd/dq at q2 and -fd/dq at q1 into the CDF columns out[:, col_cdf:] (clipped)."""
+    """Contact-segment deposits of f_a d_b (``fd``: contacts x channels) from q2 to q1: for
+    |q1 - q2| < thresh, fd / 2 at each of the branch's two Gauss-Legendre nodes qa, qb
+    (q at s = GAUSS_S) into out[:, col_point:]; else +fd/dq at q2 and -fd/dq at q1 into the CDF
+    columns out[:, col_cdf:] (clipped)."""
     inv_h = 1.0 / spacing
     if _use_numba(backend):
-        _nb_contacts(out, col_point, col_cdf, float(origin), inv_h, _f64(q1), _f64(q2), _f64(qm),
-                     _f64(fd), float(thresh), float(scale))
+        _nb_contacts(out, col_point, col_cdf, float(origin), inv_h, _f64(q1), _f64(q2), _f64(qa),
+                     _f64(qb), _f64(fd), float(thresh), float(scale))
     else:
         _np_contacts(out, col_point, col_cdf, origin, inv_h, np.asarray(q1, float),
-                     np.asarray(q2, float), np.asarray(qm, float), np.asarray(fd, float),
-                     thresh, scale)
+                     np.asarray(q2, float), np.asarray(qa, float), np.asarray(qb, float),
+                     np.asarray(fd, float), thresh, scale)
 
 
 def _use_numba(backend):

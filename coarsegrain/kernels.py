@@ -27,9 +27,9 @@ class Kernel:
     """Base class: a normalised, compactly supported 1D kernel of a given width."""
 
     name = "kernel"
-    # segments shorter than this (in units of the width) are integrated with Simpson's rule on
-    # point deposits rather than through the CDF (see profile.py); 0 = always through the CDF
-    simpson_below = 0.5
+    # segments shorter than this (in units of the width) are integrated by 2-point Gauss-Legendre
+    # on point deposits rather than through the CDF (see profile.py); 0 = always through the CDF
+    quadrature_below = 0.25
 
     def __init__(self, width: float):
         if not (width > 0 and math.isfinite(width)):
@@ -187,7 +187,7 @@ class Heaviside(Kernel):
     """Plain bin: psi = 1/(2w) for |u| < w."""
 
     name = "heaviside"
-    simpson_below = 0.0  # discontinuous: always integrate segments through the (exact) CDF
+    quadrature_below = 0.0  # discontinuous: always integrate segments through the (exact) CDF
 
     @property
     def cutoff(self) -> float:

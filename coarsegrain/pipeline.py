@@ -189,7 +189,8 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
     span = hi - lo
     nbins = bins or max(1, int(round(span / DEFAULT_BIN_SPACING)))
     centres = lo + (np.arange(nbins) + 0.5) * span / nbins
-    common = {"subgrid_spacing": acc.grid.spacing, "simpson_max_segment": acc.simpson_dy,
+    common = {"subgrid_spacing": acc.grid.spacing, "quadrature_max_segment": acc.quadrature_dy,
+              "short_segment_rule": "2-point Gauss-Legendre",
               "coordinate": geo.coordinate, "origin": ORIGINS[geo.origin], "span": [lo, hi],
               "coordinates": geo.coords(dim).name, "flowing_type": geo.flowing_type,
               "stress_source": "contact" if acc.have_contacts else

@@ -20,8 +20,8 @@ pass lays the stored blocks out node-major and BLAS multiplies dense tiles of th
 The interpolation error is O(h^2 psi'') (tests/test_coarsegrain.py
 checks it against the exact kernel sum). Contact segments go through the kernel's CDF: a segment
 from y2 to y1 with weight q = f_a d_b / (y1 - y2) is a deposit +q at y2 and -q at y1 convolved with
-C; segments shorter than ``kernel.simpson_below * width`` use Simpson's rule on point deposits
-instead (accurate where 1/(y1 - y2) would amplify the interpolation error).
+C; segments shorter than ``kernel.quadrature_below * width`` use 2-point Gauss-Legendre on point
+deposits instead (accurate where 1/(y1 - y2) would amplify the interpolation error).
 Several kernels (a width scan) share one pass: see :class:`ProfileAccumulator`.
 """
 
@@ -168,14 +168,17 @@ class ProfileAccumulator:
 
     ``kernel``: one kernel, or several (a width scan): the deposits do not depend on the kernel
     but for the sub-grid spacing (finest width / SUBGRID_PER_WIDTH), the sub-grid's reach (the
-    largest cutoff) and the segment length below which contacts go through Simpson's rule (the
-    smallest ``simpson_below * width``), so one pass over the frames serves every kernel given
+    largest cutoff) and the segment length below which contacts go through point quadrature (the
+    smallest ``quadrature_below * width``), so one pass over the frames serves every kernel given
     here (``fields(bins, kernel)``); each kernel's fields then carry the error bounds of its own
     single-kernel pass or smaller (docs/coarsegrain.md "Width scan").
+    ``quadrature_dy`` overrides that segment length (> 0; tiny: nearly all through the CDF; used by
+    benchmarks/segment_rule_error.py to measure both routes).
     """
 
     def __init__(self, geometry: ProfileGeometry, kernel: Kernel | Sequence[Kernel], dim: int,
-                 *, grid_lo: float, grid_hi: float, max_blocks: int = 32):
+                 *, grid_lo: float, grid_hi: float, max_blocks: int = 32,
+                 quadrature_dy: float | None = None):
         self.kernels = (kernel,) if isinstance(kernel, Kernel) else tuple(kernel)
         if not self.kernels or not all(isinstance(k, Kernel) for k in self.kernels):
             raise ValueError(f"kernel: need a Kernel or a non-empty sequence of them, got "
@@ -185,8 +188,12 @@ class ProfileAccumulator:
         self.comps = self.coords.components(dim)
         finest = min(k.width for k in self.kernels)
         reach = max(k.cutoff for k in self.kernels)
-        self.simpson_dy = min(max(k.simpson_below * k.width, 1e-9 * k.width)
-                              for k in self.kernels)
+        if quadrature_dy is None:  # the kernels' own threshold (docs/coarsegrain.md, "Numerics")
+            quadrature_dy = min(max(k.quadrature_below * k.width, 1e-9 * k.width)
+                                for k in self.kernels)
+        elif not quadrature_dy > 0:  # a zero-length segment needs the point rule
+            raise ValueError(f"quadrature_dy {quadrature_dy!r}: need a number > 0")
+        self.quadrature_dy = float(quadrature_dy)
         h = finest / SUBGRID_PER_WIDTH
         # a wider kernel's fields are taken on every m-th node (m = floor(w / finest): spacing
         # w/40 .. w/20, never coarser than its own pass), the deposits restricted onto them
@@ -293,13 +300,13 @@ class ProfileAccumulator:
                 # fused: branch geometry, f_a d_b and both deposit routes in one compiled loop
                 fd_sum = scatter_contacts_cartesian(
                     out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing,
-                    q[rows1], dcols, fcols, co.gradient_axis, self.simpson_dy, scale)
+                    q[rows1], dcols, fcols, co.gradient_axis, self.quadrature_dy, scale)
             else:
-                q1, q2, qm, fd = fr.contacts(q[rows1], rows1, np.stack(dcols, axis=1),
-                                             np.stack(fcols, axis=1))
+                q1, q2, qa, qb, fd = fr.contacts(q[rows1], rows1, np.stack(dcols, axis=1),
+                                                 np.stack(fcols, axis=1))
                 fd = fd.reshape(len(rows1), dim * dim)
                 scatter_contacts(out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin,
-                                 grid.spacing, q1, q2, qm, fd, self.simpson_dy, scale)
+                                 grid.spacing, q1, q2, qa, qb, fd, self.quadrature_dy, scale)
                 fd_sum = np.ones(len(fd)) @ fd
             totals += list(fd_sum)
         self.sums.commit()

@@ -34,25 +34,27 @@ def test_scatter_equals_reference_deposit(backend):
 
 
 def _segments(rng, n=4000):
+    """(q1, q2, the Gauss-Legendre nodes qa, qb of q1 -> q2, weights): random segments."""
     q1 = rng.uniform(-3, 23, n)
     q2 = q1 - rng.normal(0, 0.7, n)
     q2[:50] = q1[:50]  # zero-length segments
-    return q1, q2, 0.5 * (q1 + q2), rng.normal(size=(n, 4))
+    sa, sb = D.GAUSS_S
+    return q1, q2, q1 + sa * (q2 - q1), q1 + sb * (q2 - q1), rng.normal(size=(n, 4))
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_fused_contact_deposit_equals_reference_routes(backend):
-    """Simpson point deposits (short) and CDF deposits (long, clipped) in one call."""
-    q1, q2, qm, fd = _segments(np.random.default_rng(4))
+    """Gauss-Legendre point deposits (short: fd / 2 at each node, off-grid nodes dropped) and
+    CDF deposits (long, clipped) in one call."""
+    q1, q2, qa, qb, fd = _segments(np.random.default_rng(4))
     thresh = 0.5
     short = np.abs(q1 - q2) < thresh
     assert 500 < short.sum() < len(q1) - 500  # both routes exercised
     out = np.zeros((GRID.size, 10))
-    D.scatter_contacts(out, 1, 5, GRID.origin, GRID.spacing, q1, q2, qm, fd, thresh, 0.25,
+    D.scatter_contacts(out, 1, 5, GRID.origin, GRID.spacing, q1, q2, qa, qb, fd, thresh, 0.25,
                        backend=backend)
-    qs = fd[short] / 6
-    ref_pt = GRID.deposit(np.concatenate([q2[short], qm[short], q1[short]]),
-                          np.concatenate([qs, 4 * qs, qs]))
+    qs = fd[short] / 2
+    ref_pt = GRID.deposit(np.concatenate([qa[short], qb[short]]), np.concatenate([qs, qs]))
     ql = fd[~short] / (q1 - q2)[~short, None]
     ref_cdf = GRID.deposit(np.concatenate([q2[~short], q1[~short]]), np.concatenate([ql, -ql]),
                            clip=True)
@@ -105,7 +107,7 @@ def test_backends_agree_on_a_whole_profile(monkeypatch, dim):
     if dim == 2:
         mean = res["numba", True][0]
         y1 = y[id1 - 1] - y[:40].mean()  # origin: the low-wall (type 2) centre line
-        short = np.abs(d[:, 1]) < k.simpson_below * k.width
+        short = np.abs(d[:, 1]) < k.quadrature_below * k.width
         assert 100 < short.sum() < n - 100
         seg = k.segment(bins[:, None], (y1 - d[:, 1])[None, :], y1[None, :])
         exact = seg @ (f[:, 1] * d[:, 1]) / 10.0

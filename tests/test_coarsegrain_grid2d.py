@@ -95,7 +95,7 @@ def test_x_average_of_grid_equals_1d_profile_with_contacts():
     jx = (grid["rho"] * grid["vx"]).mean(axis=0)
     assert np.allclose(jx / grid["rho"].mean(axis=0), mean["v"], rtol=5e-4)
     # contact stress, each route against the exact line integral of psi along the branches:
-    # the profile's sub-grid deposits (Simpson / CDF) within 1e-3 of the largest value (5e-4
+    # the profile's sub-grid deposits (Gauss-Legendre / CDF) within 1e-3 of the largest value (5e-4
     # at h = w/20 for this one frame of 1200 random contacts), the grid's 5-point
     # Gauss-Legendre on the branch within 2e-3 (1.2e-3: branches across the cut at 3w)
     y1 = y[i1 - 1]

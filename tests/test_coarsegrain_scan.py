@@ -94,7 +94,7 @@ def test_cli_scan_width_writes_summary(tmp_path, capsys):
 # ------------------------------------------------------------- one pass for several widths
 
 def _random_frames(n=600, frames=3, seed=11):
-    """Grains with walls and velocities, contacts on both routes (Simpson and CDF)."""
+    """Grains with walls and velocities, contacts on both routes (point quadrature and CDF)."""
     rng = np.random.default_rng(seed)
     y = rng.uniform(2, 18, n)
     y[:40], y[40:80] = rng.uniform(1.9, 2.1, 40), rng.uniform(17.9, 18.1, 40)  # wall rows
@@ -114,9 +114,9 @@ def _random_frames(n=600, frames=3, seed=11):
                                           ("heaviside", (0.5, 1.5))])
 def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
     """One accumulator for several widths: its sub-grid is the finest width's (h = w_min / 20),
-    its Simpson threshold the smallest. The finest width's fields equal its own pass to
-    roundoff; every width's density and contact stress equal the exact kernel sums (point sums,
-    line integrals along the branches) as closely as a pass of its own does, or closer."""
+    its point-quadrature threshold the smallest. The finest width's fields equal its own pass to
+    roundoff; every width's density equals the exact kernel sums as closely as a pass of its own
+    does, its contact stress the exact line integrals within 2x of its own pass's error."""
     frames, y, id1, d, f = _random_frames()
     kernels = [make_kernel(name, w) for w in widths]
     bins = np.linspace(3, 13, 41)
@@ -148,10 +148,15 @@ def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
         # a pass of its own: the sub-grid's interpolation error (the box kernel's point
         # deposits: its steps read through hats of width h, O(h))
         bound = (0.05, 0.02) if name == "heaviside" else (1e-3, 3e-3)
+        print(name, k.width, {t: tuple(f"{x:.2e}" for x in v) for t, v in err.items()})
         assert err["own"][0] < bound[0] and err["own"][1] < bound[1], (k.width, err)
-        # the shared pass (a finer sub-grid for the wider kernels): no worse
-        for j in range(2):
-            assert err["shared"][j] <= 1.1 * err["own"][j] + 1e-12, (k.width, j, err)
+        # the shared pass: the density as close as its own pass (the same or finer nodes); the
+        # contact stress within 2x (segments between the finest kernel's quadrature threshold
+        # and its own go through the CDF at the coarse spacing: 1.6x for Gaussian 2.5) and
+        # within the single-pass bound
+        assert err["shared"][0] <= 1.1 * err["own"][0] + 1e-12, (k.width, err)
+        assert err["shared"][1] <= 2.0 * err["own"][1] + 1e-12, (k.width, err)
+        assert err["shared"][1] < bound[1], (k.width, err)
     with pytest.raises(ValueError, match="not one of this accumulator's kernels"):
         shared.fields(bins, make_kernel(name, 1.7))
 
