@@ -141,7 +141,8 @@ def _frames(count, n=500):
 
 def test_grid_errors_are_the_scatter_of_the_block_fields():
     """<field>_err = std(block fields, ddof 1) / sqrt(blocks), each block's fields derived from
-    its own frames (here: separate accumulators over the same frames), ratios (vx) included."""
+    its own frames (here: separate accumulators over the same frames), ratios (vx) included;
+    the x-averaged profiles' errors are the scatter of the blocks' x-means."""
     k = make_kernel("gaussian", 1.0)
     xc = (np.arange(10) + 0.5) * LX / 10
     yc = np.linspace(3, 17, 15)
@@ -163,6 +164,14 @@ def test_grid_errors_are_the_scatter_of_the_block_fields():
         blocks = np.stack([p[name] for p in per_block])
         expected = blocks.std(axis=0, ddof=1) / np.sqrt(nb)
         assert np.allclose(out[f"{name}_err"], expected, rtol=1e-10, atol=1e-15), name
+        # x_averages: the x-mean and the standard error of the blocks' x-means
+        mean, err = acc.x_averages[name]
+        assert np.allclose(mean, out[name].mean(axis=0), rtol=1e-12), name
+        x_means = blocks.mean(axis=1)
+        assert np.allclose(err, x_means.std(axis=0, ddof=1) / np.sqrt(nb), rtol=1e-10,
+                           atol=1e-15), name
+        # 10 bins over LX = 10 with w = 1: the x-mean's error is well below a bin's
+        assert np.median(err / out[f"{name}_err"].mean(axis=0)) < 0.7, name
 
 
 def test_grid_errors_match_the_frame_scatter_of_independent_frames():
@@ -187,36 +196,6 @@ def test_grid_errors_match_the_frame_scatter_of_independent_frames():
     print("rho_err / direct:", ratio.mean().round(3), "blocks", acc.block_info)
     assert 0.85 < ratio.mean() < 1.15
     assert np.allclose(out["rho"], np.mean(single, axis=0), rtol=1e-12)
-
-
-def test_grid_x_average_errors_are_the_scatter_of_the_block_x_means():
-    """x_averages: the x-mean of each field and the standard error of the blocks' x-means (each
-    block from its own accumulator), smaller than a single bin's error (bins average out)."""
-    k = make_kernel("gaussian", 1.0)
-    xc = (np.arange(10) + 0.5) * LX / 10
-    yc = np.linspace(3, 17, 15)
-    frames = _frames(40)
-    acc = GridAccumulator(PLANE, k, 2, xc, yc)
-    for f in frames:
-        acc.add(f, None)
-    out = acc.fields()
-    length, nb = acc.block_info["block_frames"], acc.block_info["blocks"]
-    block_x_means = {"rho": [], "vx": []}
-    for b in range(nb):
-        one = GridAccumulator(PLANE, k, 2, xc, yc)
-        for f in frames[b * length:(b + 1) * length]:
-            one.add(f, None)
-        with pytest.warns(UserWarning, match="fewer than 5 blocks"):
-            fb = one.fields()
-        for name in block_x_means:
-            block_x_means[name].append(fb[name].mean(axis=0))
-    for name, means in block_x_means.items():
-        mean, err = acc.x_averages[name]
-        assert np.allclose(mean, out[name].mean(axis=0), rtol=1e-12), name
-        expected = np.std(means, axis=0, ddof=1) / np.sqrt(nb)
-        assert np.allclose(err, expected, rtol=1e-10, atol=1e-15), name
-        # 10 bins over LX = 10 with w = 1: the x-mean's error is well below a bin's
-        assert np.median(err / out[f"{name}_err"].mean(axis=0)) < 0.7, name
 
 
 def test_grid_width_scan_in_one_pass_equals_a_run_per_width(tmp_path):
