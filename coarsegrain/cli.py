@@ -125,7 +125,8 @@ def _grid(args, case) -> int:
         results = grid_fields_widths(args.inputs, case, kernel=args.kernel, widths=widths,
                                      bins_x=args.bins_x, bins_y=args.bins_y,
                                      skip_time=args.skip, skip_strain=args.skip_strain,
-                                     dt=args.dt, show_progress=not args.quiet)
+                                     dt=args.dt, show_progress=not args.quiet,
+                                     reader=args.reader)
     for msg in dict.fromkeys(str(c.message) for c in caught):  # once each (per width)
         print(f"coarsegrain: warning: {msg}", file=sys.stderr)
     done = []

@@ -262,7 +262,8 @@ class GridAccumulator:
 
 def grid_fields(inputs, case: dict, *, kernel: str = "gaussian", width: float = 1.0,
                 bins_x: int = 40, bins_y: int = 40, skip_time: float | None = None,
-                skip_strain: float | None = None, dt: float | None = None):
+                skip_strain: float | None = None, dt: float | None = None,
+                reader: str = "fast"):
     """2D fields of a run: (x centres, y centres, {field: (bins_x, bins_y)}, metadata).
 
     x bins cover the periodic box length [0, L); y bins the span [0, H] of the first frame (y
@@ -270,24 +271,26 @@ def grid_fields(inputs, case: dict, *, kernel: str = "gaussian", width: float = 
     """
     return grid_fields_widths(inputs, case, kernel=kernel, widths=[width], bins_x=bins_x,
                               bins_y=bins_y, skip_time=skip_time, skip_strain=skip_strain,
-                              dt=dt)[0][:4]
+                              dt=dt, reader=reader)[0][:4]
 
 
 def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
                        widths=(1.0,), bins_x: int = 40, bins_y: int = 40,
                        skip_time: float | None = None, skip_strain: float | None = None,
-                       dt: float | None = None, show_progress: bool = False):
+                       dt: float | None = None, show_progress: bool = False,
+                       reader: str = "fast"):
     """:func:`grid_fields` for several kernel widths from one pass over the frames: each frame is
     read and its points and weights (:func:`grid_deposits`) made once, then summed with every
     width's kernel on the same bins. A list of (x centres, y centres, fields, metadata,
-    x-averaged profiles :attr:`GridAccumulator.x_averages`), one per width in the order given."""
+    x-averaged profiles :attr:`GridAccumulator.x_averages`), one per width in the order given.
+    ``reader``: ``fast`` or ``mdanalysis`` for the atom dumps (readers.iter_atom_dump)."""
     from pathlib import Path
 
     from .geometry import profile_geometry
     from .kernels import make_kernel
     from .pipeline import _gather, _name_step_in, make_window, read_manifest
     from .profile import progress
-    from .readers import iter_dump, iter_run_frames
+    from .readers import iter_atom_dump, iter_run_frames
 
     if bins_x < 2 or bins_y < 2:
         raise DumpError(f"--bins-x {bins_x} --bins-y {bins_y}: need at least 2 bins each")
@@ -304,14 +307,16 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
     manifest = None
     if run_dir is not None and (run_dir / "manifest.json").is_file():
         manifest = read_manifest(run_dir / "manifest.json")
-    first = next(iter(iter_dump(atom_files[0], keep=lambda s: False)))
+    first = next(iter(iter_atom_dump(atom_files[0], keep=lambda s: False, reader=reader)), None)
+    if first is None:
+        raise DumpError(f"{atom_files[0]}: no frames")
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
     accs, span = None, None
     total = None
     if show_progress and len(atom_files) > 1:
         total = sum(1 for p in atom_files if _name_step_in(p, window))
     done = 0
-    for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window):
+    for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window, reader=reader):
         if accs is None:
             q = atoms.col("xyz"[co.gradient_axis])
             shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))

@@ -575,5 +575,15 @@ def test_mdanalysis_reader_gives_the_same_frames_as_the_fast_reader(tmp_path):
     t2, _ = coarse_grain([run], case, bins=20, reader="mdanalysis")
     for c in ("rho", "v", "syy", "spin", "syy_virial"):
         assert np.allclose(t2[c], t1[c], rtol=1e-5, atol=1e-6 * np.nanmax(np.abs(t1[c]))), c
+    # the 2D grid reads its atom dumps with the chosen reader too
+    from coarsegrain.grid2d import grid_fields
+    with pytest.warns(UserWarning):
+        g1 = grid_fields([run], case, bins_x=4, bins_y=6)[2]
+    with pytest.warns(UserWarning):
+        g2 = grid_fields([run], case, bins_x=4, bins_y=6, reader="mdanalysis")[2]
+    for c in ("rho", "vx", "syy"):
+        assert not np.array_equal(g1[c], g2[c]), c  # float32 positions: not the same bits
+        assert np.allclose(g2[c], g1[c], rtol=1e-5, atol=1e-6 * np.nanmax(np.abs(g1[c])),
+                           equal_nan=True), c
     with pytest.raises(DumpError, match="MDAnalysis cannot read"):
         list(iter_mda_dump(run / "manifest.json"))
