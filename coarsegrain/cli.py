@@ -77,6 +77,9 @@ def _case_path(args) -> Path:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.bins is not None and args.command == "grid":
+            raise DumpError(f"--bins {args.bins}: not a grid option; the grid takes --bins-x "
+                            "(flow axis) and --bins-y (gradient axis)")
         if args.bins is not None and args.bins < 1:
             raise DumpError(f"--bins {args.bins}: must be >= 1")
         case = load_case(_case_path(args))

@@ -127,6 +127,8 @@ def test_cli_grid_npz_and_csv(tmp_path, capsys):
     assert main(["grid", str(run), "--out", str(tmp_path / "g.txt")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "g.txt" in err[0]
+    assert main(["grid", str(run), "--bins", "10", "--out", str(out)]) == 2  # not ignored
+    assert "--bins-x" in capsys.readouterr().err
     assert CONTACT_COLS[0] == "id1"
 
 
