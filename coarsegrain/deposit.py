@@ -115,8 +115,9 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
 
     @numba.njit(cache=True, nogil=True, inline="always")
     def _nb_point_sel(out, col, origin, inv_h, y, fd, factor, clip):
-        """Add factor * fd (tuple) at y (linear split) into out[:, col:], without a branch on the
-        data: off the grid, y goes to its end node with factor 0 (point) or factor (clip)."""
+        """Add factor * fd (a tuple or an array row) at y (linear split) into out[:, col:], with
+        no branch on the data: off the grid, y goes to its end node with factor 0 (point) or
+        factor (clip)."""
         size = out.shape[0]
         top = size - 1.0
         t = (y - origin) * inv_h
