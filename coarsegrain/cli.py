@@ -177,6 +177,11 @@ def _report_scan(out: Path, tables, widths, coord, span, margin, columns, what) 
     _atomic_write(out, lambda f: summary.to_csv(f, index=False, float_format="%.8g"))
     print(f"interior (>= {margin:g} d from the span ends) {what}means per width, {out}:")
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    if not (summary["bins"] > 0).any():
+        print(f"no interior bins: the span [{span[0]:.4g}, {span[1]:.4g}] is within {margin:g} d "
+              "of its ends everywhere (max(3 d, the widest support)); no plateau can be judged: "
+              "use narrower widths or a wider span")
+        return
     plateau, per = plateau_width(summary, columns)
     cols = ", ".join(f"{c} {'-' if v is None else f'{v:g}'}" for c, v in per.items())
     if plateau is None:

@@ -78,6 +78,12 @@ def test_cli_scan_width_writes_summary(tmp_path, capsys):
     # one pass for both widths: the finest width's table is the one `profile` writes alone
     meta = json.loads((tmp_path / "out" / "scan_w1.json").read_text())
     assert meta["coarse_graining"]["one_pass_widths"] == [0.5, 1.0]
+    # wide kernels on a 10 d gap: no bin is 6 d (the support 3 w) from both walls
+    assert main(["scan-width", str(run), "--widths", "1.5", "2", "--out", str(stem) + "_wide",
+                 "--bins", "40", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "no interior bins" in text and "stop depending" not in text
+    assert list(pd.read_csv(tmp_path / "out" / "scan_wide_summary.csv")["bins"]) == [0, 0]
     assert meta["coarse_graining"]["subgrid_spacing"] == pytest.approx(0.5 / SUBGRID_PER_WIDTH)
     assert main(["profile", str(run), "--width", "0.5", "--out", str(tmp_path / "p.csv"),
                  "--bins", "40", "--quiet"]) == 0
