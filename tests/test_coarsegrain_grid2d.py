@@ -246,6 +246,7 @@ def test_cli_grid_width_scan_writes_each_width_and_the_summary(tmp_path, capsys)
     assert summary["bins"].iloc[1] == len(inner) > 0
     assert summary["phi"].iloc[1] == pytest.approx(inner.mean(), rel=1e-7)
     assert not (tmp_path / "g" / "grid.csv").exists()
+    capsys.readouterr()
     assert main(["grid", str(run), "--widths", "1", "1", "--out", str(out)]) == 2
     assert "distinct" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # --width and --widths together: argparse refuses
