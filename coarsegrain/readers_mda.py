@@ -36,8 +36,8 @@ def _universe(path: Path):
     try:
         import MDAnalysis as mda
     except ImportError:
-        raise DumpError(f"{path}: --reader mdanalysis needs MDAnalysis "
-                        "(pip install 'dem-continuum[mda]' or pip install MDAnalysis)") from None
+        raise DumpError(f"{path}: --reader mdanalysis needs MDAnalysis (pip install -e '.[mda]' "
+                        "in this repository, or pip install MDAnalysis)") from None
     spec = str(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # guessed masses/elements etc.
