@@ -86,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "grid":
             return _grid(args, case)
         widths = [args.width] if args.command == "profile" else args.widths
-        if len(set(widths)) != len(widths) or min(widths) <= 0:
-            raise DumpError(f"--widths {' '.join(map(str, widths))}: must be distinct and > 0")
+        _check_widths(widths)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             # every width from one pass over the frames (the deposits are shared)
@@ -114,6 +113,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _check_widths(widths) -> None:
+    """Before any frame is read: kernel widths distinct and > 0."""
+    if len(set(widths)) != len(widths) or min(widths) <= 0:
+        raise DumpError(f"--widths {' '.join(map(str, widths))}: must be distinct and > 0")
+
+
 def _grid(args, case) -> int:
     from .grid2d import GRID_SUFFIXES, grid_fields_widths, write_grid
 
@@ -121,8 +126,7 @@ def _grid(args, case) -> int:
     if out.suffix not in GRID_SUFFIXES:  # before reading any frame
         raise DumpError(f"--out {args.out}: must end in {' or '.join(GRID_SUFFIXES)}")
     widths = args.widths or [args.width]
-    if len(set(widths)) != len(widths) or min(widths) <= 0:
-        raise DumpError(f"--widths {' '.join(map(str, widths))}: must be distinct and > 0")
+    _check_widths(widths)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         results = grid_fields_widths(args.inputs, case, kernel=args.kernel, widths=widths,

@@ -36,7 +36,8 @@ from scipy import sparse
 from .averaging import BlockSums, standard_error
 from .geometry import ProfileGeometry
 from .kernels import Kernel
-from .readers import ATOM_COLUMNS_REQUIRED, CONTACT_COLUMNS_REQUIRED, DumpError, Frame
+from .profile import checked_contact_rows
+from .readers import ATOM_COLUMNS_REQUIRED, DumpError, Frame
 from .streams import FrameSeries
 
 GAUSS_POINTS = 5
@@ -117,15 +118,7 @@ def grid_deposits(geometry: ProfileGeometry, dim: int, atoms: Frame,
 def _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y):
     """(x, y, weights) of the branches' GAUSS_POINTS-point Gauss-Legendre nodes: grain 1 at s = 0,
     grain 2 = grain 1 - d at s = 1; weights f_a d_b times the node's weight on [0, 1]."""
-    contacts.require(CONTACT_COLUMNS_REQUIRED)
-    ids = atoms.col("id").astype(np.int64)
-    lut = np.full(int(ids.max()) + 1, -1, dtype=np.int64)
-    lut[ids] = np.arange(len(ids))
-    id1 = contacts.col("id1").astype(np.int64)
-    if (id1 < 0).any() or (id1 >= len(lut)).any() or (lut[id1] < 0).any():
-        raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
-                        f"id that is not in {atoms.source}")
-    rows = lut[id1]
+    rows = checked_contact_rows(atoms, contacts)
     d = np.stack([contacts.col("d" + a) for a in "xyz"[:dim]], axis=1)
     f = np.stack([contacts.col("f" + a) for a in "xyz"[:dim]], axis=1)
     fd = (f[:, :, None] * d[:, None, :]).reshape(len(d), -1)

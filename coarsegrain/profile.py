@@ -278,7 +278,7 @@ class ProfileAccumulator:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: no flowing grains "
                             f"(type {g.flowing_type})")
         # contacts are checked before anything is deposited: a bad frame leaves no partial sums
-        rows1 = self._contact_rows(atoms, contacts) if contacts is not None else None
+        rows1 = checked_contact_rows(atoms, contacts) if contacts is not None else None
         ihigh = np.flatnonzero(typ == g.high_wall_type)
         wall_v = None
         if ihigh.size and not g.surface:
@@ -391,19 +391,6 @@ class ProfileAccumulator:
             if want_virial_totals:
                 totals += [float(x) for x in wv.sum(axis=0)]
         return totals
-
-    def _contact_rows(self, atoms: Frame, contacts: Frame) -> np.ndarray:
-        """Atom rows of the first grain of each contact, after the checks (known ids, no
-        duplicate pairs)."""
-        contacts.require(CONTACT_COLUMNS_REQUIRED)
-        rows1, status = contact_rows(atoms.col("id"), contacts.col("id1"), contacts.col("id2"))
-        if status == 1:
-            raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
-                            f"id that is not in {atoms.source}")
-        if status == 2:
-            raise DumpError(f"{contacts.source}: frame step {contacts.step}: a contact pair is "
-                            "listed twice (newton_pair off?); each pair must appear once")
-        return rows1
 
     # ---------------------------------------------------------------- at the end
     def fields(self, bins: np.ndarray, kernel: Kernel | None = None):
@@ -590,6 +577,20 @@ class ProfileAccumulator:
             out["I"] = out["gamma_dot"] * self.grain_d * np.sqrt(self.rho_s / p_)
             out["g"] = out["gamma_dot"] / out["mu"]
         return out
+
+
+def checked_contact_rows(atoms: Frame, contacts: Frame) -> np.ndarray:
+    """Atom rows of the first grain of each contact, after the checks (required columns, known
+    ids, no duplicate pairs); shared by the profiles and the 2D grids."""
+    contacts.require(CONTACT_COLUMNS_REQUIRED)
+    rows1, status = contact_rows(atoms.col("id"), contacts.col("id1"), contacts.col("id2"))
+    if status == 1:
+        raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
+                        f"id that is not in {atoms.source}")
+    if status == 2:
+        raise DumpError(f"{contacts.source}: frame step {contacts.step}: a contact pair is "
+                        "listed twice (newton_pair off?); each pair must appear once")
+    return rows1
 
 
 def _virial_pairs():

@@ -251,3 +251,20 @@ def test_cli_grid_width_scan_writes_each_width_and_the_summary(tmp_path, capsys)
     assert "distinct" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # --width and --widths together: argparse refuses
         main(["grid", str(run), "--width", "1", "--widths", "1", "2", "--out", str(out)])
+
+
+def test_grid_refuses_bad_contacts_like_the_profile():
+    """Unknown ids (either grain) and a pair listed twice stop the frame, naming the file and
+    step (the profiles' check, profile.checked_contact_rows)."""
+    from coarsegrain.readers import DumpError
+
+    x, y, m, vx, vy = grains(50)
+    atoms = atoms_frame(y, vx, vy, mass=m, x=x, lx=LX, step=7)
+    d, f = np.full((2, 2), 0.3), np.ones((2, 2))
+    k = make_kernel("gaussian", 1.0)
+    xc, yc = (np.arange(4) + 0.5) * LX / 4, np.linspace(3, 17, 5)
+    for id1, id2, what in (([1, 2], [2, 99], "not in"), ([1, 2], [2, 1], "listed twice")):
+        acc = GridAccumulator(PLANE, k, 2, xc, yc)
+        with pytest.raises(DumpError, match=f"synthetic: frame step 7: .*{what}"):
+            acc.add(atoms, contacts_frame(np.array(id1), np.array(id2), d, f, 7))
+        assert acc.frames == 0
