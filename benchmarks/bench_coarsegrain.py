@@ -275,7 +275,7 @@ def deposit_loops(args, n, h, frames):
                 typ, 1.0, a.col("mass"), a.col("radius"), [a.col("vx"), a.col("vy")],
                 a.col("omegaz"), [a.col(v) for v in vir], 0)
             deposit.scatter_contacts_cartesian(
-                out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing, q[rows],
+                out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing, q, rows,
                 [c.col("dx"), c.col("dy")], [c.col("fx"), c.col("fy")], 1, acc.quadrature_dy, 0.1)
         dt = (time.perf_counter() - t0) / len(prepared)
         best = dt if best is None else min(best, dt)

@@ -24,6 +24,7 @@ layout of the block sums (:func:`group_columns`) and their restriction onto a co
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -80,6 +81,8 @@ def _np_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qa, qb, fd, thresh, scal
 
 
 # ------------------------------------------------------------------------------------- numba
+_LIST_STEPS = 64  # the contact id check's list walk, beyond which a frame goes to the buckets
+
 if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
     @numba.njit(cache=True, nogil=True, inline="always")
     def _nb_node(size, origin, inv_h, y, clip):
@@ -155,22 +158,23 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                         thresh, scale)
 
     @numba.njit(cache=True, nogil=True)
-    def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
+    def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q, rows, d, f, axis, thresh, scale,
                                 sums):
         """As _nb_contacts for a box-axis coordinate of a 2D frame, from the branch d and force f
-        columns (tuples of 1D arrays): dq = d_axis, q2 = q1 - dq, Gauss nodes q1 - s dq,
+        columns (tuples of 1D arrays) and q1 = q[rows] (the atom row of each contact's grain 1,
+        read in the loop): dq = d_axis, q2 = q1 - dq, Gauss nodes q1 - s dq,
         fd_ab = f_a d_b (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to
         ``sums``."""
         sa, sb = GAUSS_S
         d0, d1, f0, f1, dq_ = d[0], d[1], f[0], f[1], d[axis]
         s0 = s1 = s2 = s3 = 0.0  # sum_c f_a d_b, sequential over the contacts
-        for i in range(q1.shape[0]):
+        for i in range(rows.shape[0]):
             fd = (f0[i] * d0[i], f0[i] * d1[i], f1[i] * d0[i], f1[i] * d1[i])
             s0 += fd[0]
             s1 += fd[1]
             s2 += fd[2]
             s3 += fd[3]
-            y1, dq = q1[i], dq_[i]
+            y1, dq = q[rows[i]], dq_[i]
             _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
                         fd, thresh, scale)
         sums[0] += s0
@@ -179,19 +183,19 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         sums[3] += s3
 
     @numba.njit(cache=True, nogil=True)
-    def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q1, d, f, axis, thresh, scale,
+    def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q, rows, d, f, axis, thresh, scale,
                                 sums):
         """_nb_contacts_cartesian2 for 3D frames (nine channels f_a d_b)."""
         sa, sb = GAUSS_S
         acc = np.zeros(9)  # sum_c f_a d_b, sequential over the contacts
         d0, d1, d2, f0, f1, f2, dq_ = d[0], d[1], d[2], f[0], f[1], f[2], d[axis]
-        for i in range(q1.shape[0]):
+        for i in range(rows.shape[0]):
             fd = (f0[i] * d0[i], f0[i] * d1[i], f0[i] * d2[i],
                   f1[i] * d0[i], f1[i] * d1[i], f1[i] * d2[i],
                   f2[i] * d0[i], f2[i] * d1[i], f2[i] * d2[i])
             for c in range(9):
                 acc[c] += fd[c]
-            y1, dq = q1[i], dq_[i]
+            y1, dq = q[rows[i]], dq_[i]
             _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
                         fd, thresh, scale)
         for c in range(9):
@@ -269,6 +273,25 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
 
 
     @numba.njit(cache=True, nogil=True)
+    def _nb_frame_stats(q, typ, radius, v, low, high, flowing, out):
+        """One pass over a frame's rows: out = [low-wall count, sum q, high-wall count, sum q,
+        sum v, flowing count, max(q + radius) of the flowing grains] (sequential sums)."""
+        top = -np.inf
+        for i in range(q.shape[0]):
+            t = typ[i]
+            if t == flowing:
+                out[5] += 1.0
+                top = max(top, q[i] + radius[i])
+            elif t == low:
+                out[0] += 1.0
+                out[1] += q[i]
+            elif t == high:
+                out[2] += 1.0
+                out[3] += q[i]
+                out[4] += v[i]
+        out[6] = top
+
+    @numba.njit(cache=True, nogil=True)
     def _nb_group_columns(stored, partial, inv_frames, group, ngroups, inv_block, npt, g0, g1,
                           xv, xg, xc, prefix):
         """Window mean and group means of the stored block sums, as node-major columns.
@@ -323,9 +346,52 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
 
     @numba.njit(cache=True, nogil=True)
     def _nb_contact_rows(ids, id1, id2):
-        """(rows of id1 in ids, status): 0 ok, 1 unknown id, 2 a pair listed twice. Pairs are
-        bucketed by the row of their lower id (a counting sort, arrays of the atom count);
-        each bucket, a grain's few partners, is checked for a repeat."""
+        """(rows of id1 in ids, status): 0 ok, 1 unknown id, 2 a pair listed twice; one pass
+        over the contacts. Each contact joins a linked list of the pairs whose lower id is the
+        same grain (head: per atom row, nxt: per contact), after its higher id is compared with
+        those already there: a grain's few partners. A grain with more than
+        ``_LIST_STEPS`` earlier partners (a hub: a large grain or a wall body) hands the frame
+        to :func:`_nb_contact_rows_buckets`, which sorts such buckets."""
+        n = id1.shape[0]
+        natoms = ids.shape[0]
+        rows = np.empty(n, dtype=np.int64)
+        size = 0
+        for i in range(natoms):
+            size = max(size, int(ids[i]) + 1)
+        lut = np.full(size, -1, dtype=np.int64)
+        for i in range(natoms):
+            lut[int(ids[i])] = i
+        head = np.full(natoms, -1, dtype=np.int64)
+        nxt = np.empty(n, dtype=np.int64)
+        partner = np.empty(n, dtype=np.int64)
+        for c in range(n):
+            a = int(id1[c])
+            b = int(id2[c])
+            if a < 0 or a >= size or b < 0 or b >= size or lut[a] < 0 or lut[b] < 0:
+                return rows, 1
+            ra = lut[a]
+            rows[c] = ra
+            low = ra if a <= b else lut[b]
+            high = max(a, b)
+            j = head[low]
+            steps = 0
+            while j >= 0:
+                if partner[j] == high:
+                    return rows, 2
+                j = nxt[j]
+                steps += 1
+                if steps > _LIST_STEPS:
+                    return _nb_contact_rows_buckets(ids, id1, id2)
+            partner[c] = high
+            nxt[c] = head[low]
+            head[low] = c
+        return rows, 0
+
+    @numba.njit(cache=True, nogil=True)
+    def _nb_contact_rows_buckets(ids, id1, id2):
+        """:func:`_nb_contact_rows` for frames with hubs: pairs bucketed by the row of their
+        lower id (a counting sort, arrays of the atom count); each bucket is checked for a
+        repeat pairwise, or sorted when it holds more than 32 pairs."""
         n = id1.shape[0]
         natoms = ids.shape[0]
         rows = np.empty(n, dtype=np.int64)
@@ -475,19 +541,21 @@ def _use_numba(backend):
     return backend == "numba"
 
 
-def scatter_contacts_cartesian(out, col_point, col_cdf, origin, spacing, q1, d_cols, f_cols,
+def scatter_contacts_cartesian(out, col_point, col_cdf, origin, spacing, q, rows, d_cols, f_cols,
                                axis, thresh, scale=1.0):
     """Numba only: :func:`scatter_contacts` with the Cartesian branch geometry computed in the
-    loop (no (contacts x dim^2) temporaries); returns sum_c f_a d_b, (dim^2,)."""
+    loop (no (contacts x dim^2) temporaries), q1 = q[rows] (``q``: the atoms' coordinate, a
+    strided column allowed; ``rows``: grain 1's atom row per contact); returns sum_c f_a d_b,
+    (dim^2,)."""
     dim = len(d_cols)
     if dim not in (2, 3) or len(f_cols) != dim:
         raise ValueError(f"contact columns: need 2 or 3 branch and force components, got "
                          f"{len(d_cols)} and {len(f_cols)}")
     sums = np.zeros(dim * dim)
     kernel = _nb_contacts_cartesian2 if dim == 2 else _nb_contacts_cartesian3
-    kernel(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64(q1),
-           tuple(_f64_view(c) for c in d_cols), tuple(_f64_view(c) for c in f_cols), int(axis),
-           float(thresh), float(scale), sums)
+    kernel(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64_view(q),
+           np.asarray(rows, dtype=np.int64), tuple(_f64_view(c) for c in d_cols),
+           tuple(_f64_view(c) for c in f_cols), int(axis), float(thresh), float(scale), sums)
     return sums
 
 
@@ -523,15 +591,40 @@ def has_duplicate(key: np.ndarray) -> bool:
     return bool((key[1:] == key[:-1]).any())
 
 
+@dataclass(frozen=True)
+class FrameStats:
+    """A frame's wall and flowing-grain statistics (:func:`frame_stats`); means None where the
+    frame has no such grains."""
+
+    low_mean: float | None  # mean q of the low-wall grains
+    high_mean: float | None  # mean q of the high-wall grains
+    high_v_mean: float | None  # their mean of ``v``
+    flowing: int  # number of flowing grains
+    top: float | None  # max(q + radius) over the flowing grains (a free surface)
+
+
+def frame_stats(q, typ, radius, v, low_type, high_type, flowing_type) -> FrameStats:
+    """Numba only: the :class:`FrameStats` of a frame's columns (q, type, radius and a velocity
+    component, strided views allowed) in one compiled pass over the rows."""
+    out = np.zeros(7)
+    _nb_frame_stats(_f64_view(q), _f64_view(typ), _f64_view(radius), _f64_view(v),
+                    float(low_type), float(high_type), float(flowing_type), out)
+    n_low, n_high, n_flow = int(out[0]), int(out[2]), int(out[5])
+    return FrameStats(out[1] / n_low if n_low else None, out[3] / n_high if n_high else None,
+                      out[4] / n_high if n_high else None, n_flow,
+                      float(out[6]) if n_flow else None)
+
+
 def scatter_grains_cartesian(out, col_grains, col_virial, origin, spacing, scale, q, typ,
                              flowing_type, mass, radius, v_cols, spin, virial_cols, flow_axis):
     """Numba only: the grain and virial deposits of a box-axis profile (no flow power) in one
-    loop; ``spin`` / ``virial_cols`` None when absent (virial_cols: the per-atom virial columns
-    in the order of the virial channels, as written, i.e. tensile-positive). Returns
+    loop (``q``: the coordinate, a strided column allowed; its origin shift goes into
+    ``origin``); ``spin`` / ``virial_cols`` None when absent (virial_cols: the per-atom virial
+    columns in the order of the virial channels, as written, i.e. tensile-positive). Returns
     [sum m v_flow, sum m v.v, sums of the virial channels...]."""
     npair = len(v_cols) * (len(v_cols) + 1) // 2
     has_vir = virial_cols is not None
-    q = _f64(q)
+    q = _f64_view(q)
     typ = _f64_view(typ)
     vir = tuple(_f64_view(c) for c in virial_cols) if has_vir else tuple(typ for _ in range(npair))
     sums = np.zeros(2 + npair)

@@ -49,9 +49,16 @@ class ProfileGeometry:
         q_lo = float(q[low].mean()) if low.any() else None
         if self.surface:
             flow = typ == self.flowing_type
-            q_hi = float((q[flow] + radius[flow]).max())
+            q_hi = float((q[flow] + radius[flow]).max()) if flow.any() else None
         else:
             q_hi = float(q[high].mean()) if high.any() else None
+        return self.span(q_lo, q_hi)
+
+    def span(self, q_lo: float | None, q_hi: float | None):
+        """(shift, lo, hi) from the frame's low edge q_lo (the low-wall grains' mean centre line)
+        and high edge q_hi (the high-wall grains' mean centre line, or the free surface: the top
+        of the highest flowing grain), None where the frame has none; :meth:`edges` computes them
+        with numpy, the compiled profile route (deposit.frame_stats) in its one pass."""
         if self.origin == "axis":
             return 0.0, q_lo, q_hi
         if self.origin == "centre" and q_lo is not None and q_hi is not None:

@@ -38,9 +38,10 @@ import numpy as np
 from . import deposit
 from .averaging import standard_error
 from .bands import BandTiles, band_csr, band_offsets
-from .cartesian import CartesianFrame
+from .cartesian import Cartesian
 from .deposit import (
     contact_rows,
+    frame_stats,
     scatter,
     scatter_contacts,
     scatter_contacts_cartesian,
@@ -265,42 +266,54 @@ class ProfileAccumulator:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: contact frames for some "
                             "atom frames only")
         lay, grid = self.layout, self.grid
-        # the columns numpy reads several times, made contiguous (one pass over the rows); the
-        # compiled loops read each of the others once, row by row
-        atoms.gather(["type", "xyz"[co.gradient_axis]])
-        fr = co.frame(atoms, dim)
-        typ = atoms.col("type")
-        radius = atoms.col("radius")
-        shift, lo, hi = g.edges(fr.q, typ, radius)
-        q = fr.q - shift if shift else fr.q
-        iflow = np.flatnonzero(typ == g.flowing_type)
-        if not iflow.size:
+        typ, radius = atoms.col("type"), atoms.col("radius")
+        # numba + box coordinates: compiled loops over the frame's rows (a binary frame's
+        # columns are read in place); otherwise the general numpy route
+        fused = deposit.HAVE_NUMBA and type(co) is Cartesian
+        if fused:
+            fr = co.frame(atoms, dim)
+            st = frame_stats(fr.q, typ, radius, atoms.col("v" + "xyz"[co.flow_axis]),
+                             g.low_wall_type, g.high_wall_type, g.flowing_type)
+            shift, lo, hi = g.span(st.low_mean, st.top if g.surface else st.high_mean)
+            q, origin, n_flowing = fr.q, grid.origin + shift, st.flowing
+            wall_v = st.high_v_mean if not g.surface else None
+        else:
+            # the columns numpy reads several times, made contiguous (one pass over the rows)
+            atoms.gather(["type", "xyz"[co.gradient_axis]])
+            typ = atoms.col("type")
+            fr = co.frame(atoms, dim)
+            shift, lo, hi = g.edges(fr.q, typ, radius)
+            q, origin = (fr.q - shift if shift else fr.q), grid.origin
+            n_flowing = int(np.count_nonzero(typ == g.flowing_type))
+            ihigh = np.flatnonzero(typ == g.high_wall_type)
+            wall_v = None
+            if ihigh.size and not g.surface:
+                vh = fr.vectors(np.stack([atoms.col("v" + "xyz"[a])[ihigh]
+                                          for a in range(dim)], axis=1), ihigh)
+                wall_v = float(vh[:, co.flow_axis].mean())
+        if not n_flowing:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: no flowing grains "
                             f"(type {g.flowing_type})")
         # contacts are checked before anything is deposited: a bad frame leaves no partial sums
         rows1 = checked_contact_rows(atoms, contacts) if contacts is not None else None
-        ihigh = np.flatnonzero(typ == g.high_wall_type)
-        wall_v = None
-        if ihigh.size and not g.surface:
-            vh = fr.vectors(np.stack([atoms.col("v" + "xyz"[a])[ihigh] for a in range(dim)],
-                                     axis=1), ihigh)
-            wall_v = float(vh[:, co.flow_axis].mean())
         out = self.sums.target((grid.size, lay.width))  # this frame's block sums
-        # numba + box coordinates: one compiled loop; otherwise the general numpy route
-        fused = deposit.HAVE_NUMBA and type(fr) is CartesianFrame and not co.flow_power
-        grains = self._grains_fused if fused else self._grains
         totals = [hi - lo if lo is not None and hi is not None else 0.0]
-        totals += grains(atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
-                         contacts is None)
+        if fused:
+            totals += self._grains_fused(atoms, out, fr, q, origin, has_virial, has_spin,
+                                         spin_col, contacts is None)
+        else:
+            iflow = np.flatnonzero(typ == g.flowing_type)
+            totals += self._grains(atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
+                                   contacts is None)
         scale = fr.scale
         if rows1 is not None:
             dcols = [contacts.col("d" + a) for a in "xyz"[:dim]]
             fcols = [contacts.col("f" + a) for a in "xyz"[:dim]]
-            if deposit.HAVE_NUMBA and type(fr).contacts is CartesianFrame.contacts:
-                # fused: branch geometry, f_a d_b and both deposit routes in one compiled loop
+            if fused:
+                # branch geometry, f_a d_b and both deposit routes in one compiled loop
                 fd_sum = scatter_contacts_cartesian(
-                    out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing,
-                    q[rows1], dcols, fcols, co.gradient_axis, self.quadrature_dy, scale)
+                    out, lay.sl_point_c.start, lay.sl_cdf.start, origin, grid.spacing, q, rows1,
+                    dcols, fcols, co.gradient_axis, self.quadrature_dy, scale)
             else:
                 q1, q2, qa, qb, fd = fr.contacts(q[rows1], rows1, np.stack(dcols, axis=1),
                                                  np.stack(fcols, axis=1))
@@ -329,21 +342,23 @@ class ProfileAccumulator:
             self.grain_d = float(2 * r.mean())
             self.rho_s = float(m.sum() / vol.sum())
 
-    def _grains_fused(self, atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
+    def _grains_fused(self, atoms, out, fr, q, origin, has_virial, has_spin, spin_col,
                       want_virial_totals):
         """Grain and virial deposits of a Cartesian frame in one compiled loop (see
-        :meth:`_grains`, the reference route); returns the per-frame totals."""
+        :meth:`_grains`, the reference route), ``q`` unshifted and the shift in ``origin``;
+        returns the per-frame totals."""
         dim, lay, grid = self.dim, self.layout, self.grid
-        radius, mass = atoms.col("radius"), atoms.col("mass")
+        radius, mass, typ = atoms.col("radius"), atoms.col("mass"), atoms.col("type")
         if self.grain_d is None:
+            iflow = np.flatnonzero(typ == self.geo.flowing_type)
             self._first_grains(radius[iflow], mass[iflow])
         vir = None
         if has_virial:
             names = dict(zip(_virial_pairs(), VIRIAL_COLUMNS, strict=True))
             vir = [atoms.col(names[p]) for p in _sym_pairs(dim)]
         sums = scatter_grains_cartesian(
-            out, lay.sl_grains.start, lay.sl_virial.start, grid.origin, grid.spacing, fr.scale,
-            q, atoms.col("type"), self.geo.flowing_type, mass, radius,
+            out, lay.sl_grains.start, lay.sl_virial.start, origin, grid.spacing, fr.scale,
+            q, typ, self.geo.flowing_type, mass, radius,
             [atoms.col("v" + "xyz"[a]) for a in range(dim)],
             atoms.col(spin_col) if has_spin else None, vir, self.coords.flow_axis)
         totals = [float(sums[0]), float(sums[1])]

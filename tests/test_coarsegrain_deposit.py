@@ -307,3 +307,28 @@ def test_compiled_fields_equal_the_numpy_route(monkeypatch, nframes):
             scale = max(np.nanmax(np.abs(e0[key])), 1e-300) if np.isfinite(e0[key]).any() else 1
             assert np.allclose(e1[key], e0[key], rtol=1e-9, atol=1e-12 * scale,
                                equal_nan=True), key
+
+
+@pytest.mark.skipif(not D.HAVE_NUMBA, reason="the compiled frame statistics need numba")
+@pytest.mark.parametrize("name", ["plane_shear", "vertical_chute", "inclined_chute",
+                                  "annular_shear"])
+def test_frame_stats_give_the_edges_of_the_numpy_route(name):
+    """The compiled profile route's one-pass statistics (deposit.frame_stats) read off a
+    strided table give the same span as geometry.edges, and the high wall's mean velocity."""
+    geo = profile_geometry(name)
+    rng = np.random.default_rng(11)
+    n = 900
+    table = rng.normal(size=(n, 5))  # columns: q, type, radius, v, spare (rows x columns)
+    table[:, 1] = rng.choice([1.0, 2.0, 3.0], n, p=[0.8, 0.1, 0.1])
+    table[:, 2] = rng.uniform(0.4, 0.6, n)
+    q, typ, radius, v = (table[:, j] for j in range(4))
+    st = D.frame_stats(q, typ, radius, v, geo.low_wall_type, geo.high_wall_type,
+                       geo.flowing_type)
+    got = geo.span(st.low_mean, st.top if geo.surface else st.high_mean)
+    assert got == pytest.approx(geo.edges(q, typ, radius), rel=1e-12, abs=1e-12)
+    assert st.flowing == int((typ == 1).sum())
+    assert st.high_v_mean == pytest.approx(v[typ == 3].mean(), rel=1e-12)
+    assert st.top == pytest.approx((q + radius)[typ == 1].max(), rel=0, abs=0)
+    # a frame without walls: no edges, no wall velocity
+    st = D.frame_stats(q, np.ones(n), radius, v, 2, 3, 1)
+    assert (st.low_mean, st.high_mean, st.high_v_mean, st.flowing) == (None, None, None, n)
