@@ -116,56 +116,61 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         for i in range(pos.shape[0]):
             _nb_point(out, col, origin, inv_h, pos[i], w, i, scale, clip)
 
-    @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_point_sel(out, col, origin, inv_h, y, fd, factor, clip):
-        """Add factor * fd (a tuple or an array row) at y (linear split) into out[:, col:], with
-        no branch on the data: off the grid, y goes to its end node with factor 0 (point) or
-        factor (clip)."""
-        size = out.shape[0]
-        top = size - 1.0
-        t = (y - origin) * inv_h
+    _U = np.uint64  # unsigned indices: no negative-index wraparound code in the hot loops
+
+    @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+    def _nb_point_sel(out, col, top, t, fd, factor, clip):
+        """Add factor * fd (a tuple or an array row) at the fractional node coordinate t (linear
+        split; top = nodes - 1) into out[:, col:], with no branch on the data: off the grid, t
+        goes to its end node with factor 0 (point) or factor (clip)."""
         inside = t >= 0.0 and t <= top
         tc = t if inside else (0.0 if t < 0.0 else top)  # NaN: top, factor 0 or NaN
         factor = factor if (inside or clip) else 0.0
-        k = min(int(tc), size - 2)
+        k = min(int(tc), int(top) - 1)  # >= 0
         frac = tc - k
         a = (1.0 - frac) * factor
         b = frac * factor
+        lo, cu = _U(k), _U(col)
+        hi = lo + _U(1)
         for c in range(len(fd)):
-            out[k, col + c] += a * fd[c]
-            out[k + 1, col + c] += b * fd[c]
+            out[lo, cu + _U(c)] += a * fd[c]
+            out[hi, cu + _U(c)] += b * fd[c]
 
-    @numba.njit(cache=True, nogil=True, inline="always")
-    def _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y2, ya, yb, fd, thresh, scale):
-        """One contact segment y2 -> y1 of weights ``fd`` (tuple): (fd / 2) at the Gauss nodes ya,
-        yb into the point columns if |y1 - y2| < thresh, else +-fd / (y1 - y2) at y2, y1 into the
-        CDF columns (clipped). Both routes are two deposits: the choice is a select, not a
-        branch (the routes alternate at random along the contacts: a branch mispredicts)."""
-        dd = y1 - y2
+    @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+    def _nb_segment(out, cpt, ccdf, top, t1, t2, ta, tb, dd, fd, thresh, scale):
+        """One contact segment y2 -> y1 (node coordinates t1, t2; Gauss nodes ta, tb;
+        dd = y1 - y2) of weights ``fd`` (tuple): (fd / 2) at ta, tb into the point columns if
+        |dd| < thresh, else +-fd / dd at t2, t1 into the CDF columns (clipped). Both routes
+        are two deposits: the choice is a select, not a branch (the routes alternate at random
+        along the contacts: a branch mispredicts; the numpy error model keeps the unused
+        1 / dd of a short segment from raising)."""
         short = abs(dd) < thresh
         col = cpt if short else ccdf
-        pa = ya if short else y2
-        pb = yb if short else y1
+        pa = ta if short else t2
+        pb = tb if short else t1
         fa = 0.5 * scale if short else scale / dd
-        fb = 0.5 * scale if short else -scale / dd
-        _nb_point_sel(out, col, origin, inv_h, pa, fd, fa, not short)
-        _nb_point_sel(out, col, origin, inv_h, pb, fd, fb, not short)
+        fb = 0.5 * scale if short else -fa
+        _nb_point_sel(out, col, top, pa, fd, fa, not short)
+        _nb_point_sel(out, col, top, pb, fd, fb, not short)
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _nb_contacts(out, cpt, ccdf, origin, inv_h, q1, q2, qa, qb, fd, thresh, scale):
+        top = out.shape[0] - 1.0
         for i in range(q1.shape[0]):
-            _nb_segment(out, cpt, ccdf, origin, inv_h, q1[i], q2[i], qa[i], qb[i], fd[i],
+            _nb_segment(out, cpt, ccdf, top, (q1[i] - origin) * inv_h, (q2[i] - origin) * inv_h,
+                        (qa[i] - origin) * inv_h, (qb[i] - origin) * inv_h, q1[i] - q2[i], fd[i],
                         thresh, scale)
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _nb_contacts_cartesian2(out, cpt, ccdf, origin, inv_h, q, rows, d, f, axis, thresh, scale,
                                 sums):
         """As _nb_contacts for a box-axis coordinate of a 2D frame, from the branch d and force f
         columns (tuples of 1D arrays) and q1 = q[rows] (the atom row of each contact's grain 1,
-        read in the loop): dq = d_axis, q2 = q1 - dq, Gauss nodes q1 - s dq,
-        fd_ab = f_a d_b (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to
-        ``sums``."""
+        read in the loop): dq = d_axis, q2 = q1 - dq, Gauss nodes q1 - s dq (each then in node
+        coordinates t = (q - origin) / h, as the numpy route), fd_ab = f_a d_b
+        (cartesian.CartesianFrame.contacts, fused); adds sum_c fd_ab to ``sums``."""
         sa, sb = GAUSS_S
+        top = out.shape[0] - 1.0
         d0, d1, f0, f1, dq_ = d[0], d[1], f[0], f[1], d[axis]
         s0 = s1 = s2 = s3 = 0.0  # sum_c f_a d_b, sequential over the contacts
         for i in range(rows.shape[0]):
@@ -175,18 +180,21 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             s2 += fd[2]
             s3 += fd[3]
             y1, dq = q[rows[i]], dq_[i]
-            _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
-                        fd, thresh, scale)
+            y2 = y1 - dq  # (its weights divide by y1 - y2, the numpy route's, not by dq)
+            _nb_segment(out, cpt, ccdf, top, (y1 - origin) * inv_h, (y2 - origin) * inv_h,
+                        (y1 - sa * dq - origin) * inv_h, (y1 - sb * dq - origin) * inv_h,
+                        y1 - y2, fd, thresh, scale)
         sums[0] += s0
         sums[1] += s1
         sums[2] += s2
         sums[3] += s3
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _nb_contacts_cartesian3(out, cpt, ccdf, origin, inv_h, q, rows, d, f, axis, thresh, scale,
                                 sums):
         """_nb_contacts_cartesian2 for 3D frames (nine channels f_a d_b)."""
         sa, sb = GAUSS_S
+        top = out.shape[0] - 1.0
         acc = np.zeros(9)  # sum_c f_a d_b, sequential over the contacts
         d0, d1, d2, f0, f1, f2, dq_ = d[0], d[1], d[2], f[0], f[1], f[2], d[axis]
         for i in range(rows.shape[0]):
@@ -196,12 +204,14 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             for c in range(9):
                 acc[c] += fd[c]
             y1, dq = q[rows[i]], dq_[i]
-            _nb_segment(out, cpt, ccdf, origin, inv_h, y1, y1 - dq, y1 - sa * dq, y1 - sb * dq,
-                        fd, thresh, scale)
+            y2 = y1 - dq  # (its weights divide by y1 - y2, the numpy route's, not by dq)
+            _nb_segment(out, cpt, ccdf, top, (y1 - origin) * inv_h, (y2 - origin) * inv_h,
+                        (y1 - sa * dq - origin) * inv_h, (y1 - sb * dq - origin) * inv_h,
+                        y1 - y2, fd, thresh, scale)
         for c in range(9):
             sums[c] += acc[c]
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _nb_grains_cartesian(out, cg, cv, origin, inv_h, scale, q, typ, ftype, mass, radius, v,
                              spin, has_spin, vir, has_vir, flow_axis, sums):
         """Grain channels (n, m, vol, j_a, K_ab (a <= b), [m r^2, m r^2 omega]) of the flowing
@@ -233,43 +243,43 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
             frac = t - k
             wa = (1.0 - frac) * scale
             wb = frac * scale
-            lo = out[k]
-            hi = out[k + 1]
+            lo = out[_U(k)]  # (unsigned indices: no wraparound code)
+            hi = out[_U(k + 1)]
             if flowing:
                 m = mass[i]
                 r = radius[i]
-                lo[cg] += wa
-                hi[cg] += wb
-                lo[cg + 1] += wa * m
-                hi[cg + 1] += wb * m
+                lo[_U(cg)] += wa
+                hi[_U(cg)] += wb
+                lo[_U(cg + 1)] += wa * m
+                hi[_U(cg + 1)] += wb * m
                 vol = np.pi * (r * r) if dim == 2 else 4.0 / 3.0 * np.pi * r**3
-                lo[cg + 2] += wa * vol
-                hi[cg + 2] += wb * vol
+                lo[_U(cg + 2)] += wa * vol
+                hi[_U(cg + 2)] += wb * vol
                 c = cg + 3
                 for a in range(dim):
                     x = m * v[a][i]
-                    lo[c] += wa * x
-                    hi[c] += wb * x
+                    lo[_U(c)] += wa * x
+                    hi[_U(c)] += wb * x
                     c += 1
                 for a in range(dim):
                     mva = m * v[a][i]
                     for b in range(a, dim):
                         x = mva * v[b][i]
-                        lo[c] += wa * x
-                        hi[c] += wb * x
+                        lo[_U(c)] += wa * x
+                        hi[_U(c)] += wb * x
                         c += 1
                 if has_spin:
                     inertia = m * r * r
-                    lo[c] += wa * inertia
-                    hi[c] += wb * inertia
+                    lo[_U(c)] += wa * inertia
+                    hi[_U(c)] += wb * inertia
                     x = inertia * spin[i]
-                    lo[c + 1] += wa * x
-                    hi[c + 1] += wb * x
+                    lo[_U(c + 1)] += wa * x
+                    hi[_U(c + 1)] += wb * x
             if has_vir:
                 for p in range(nv):
                     x = -vir[p][i]
-                    lo[cv + p] += wa * x
-                    hi[cv + p] += wb * x
+                    lo[_U(cv + p)] += wa * x
+                    hi[_U(cv + p)] += wb * x
 
 
     @numba.njit(cache=True, nogil=True)
