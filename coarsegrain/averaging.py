@@ -99,6 +99,13 @@ def standard_error(block_values: np.ndarray) -> np.ndarray:
     nb = block_values.shape[0]
     if nb < 2:
         return np.full(block_values.shape[1:], np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins (no grains) stay NaN
-        return np.nanstd(block_values, axis=0, ddof=1) / math.sqrt(nb)
+    # NaN-aware only where a column has a NaN (bins without grains): nanstd costs 2x std
+    x = np.asarray(block_values, dtype=float).reshape(nb, -1)
+    has_nan = np.isnan(x).any(axis=0)
+    sd = np.std(x, axis=0, ddof=1)
+    if has_nan.any():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins (no grains) stay NaN
+            sd[has_nan] = np.nanstd(x[:, has_nan], axis=0, ddof=1)
+    out = (sd / math.sqrt(nb)).reshape(np.shape(block_values)[1:])
+    return out[()] if out.ndim == 0 else out
