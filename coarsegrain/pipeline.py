@@ -223,6 +223,8 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
         mean, err, blocks = acc.fields(centres, kern)
         cg = {"kernel": kern.name, "width": kern.width, "bins": nbins, "cutoff": kern.cutoff,
               **common, **blocks}
+        if len(widths) > 1:  # the nodes its point fields and its CDF part were read on
+            cg["point_spacing"], cg["cdf_spacing"] = acc.read_spacings(kern)
         out.append((_table(geo.coordinate, centres, mean, err),
                     {"case": case, "coarse_graining": cg, **copy.deepcopy(meta)}))
     return out

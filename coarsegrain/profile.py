@@ -407,6 +407,11 @@ class ProfileAccumulator:
                 totals += [float(x) for x in wv.sum(axis=0)]
         return totals
 
+    def read_spacings(self, kernel: Kernel) -> tuple[float, float]:
+        """(node spacing of ``kernel``'s point fields, of its CDF part): m h and h, m = 1 but
+        for the wider kernels of a width scan (:meth:`_raw`)."""
+        return self._every[id(kernel)][0] * self.grid.spacing, self.grid.spacing
+
     # ---------------------------------------------------------------- at the end
     def fields(self, bins: np.ndarray, kernel: Kernel | None = None):
         """(mean columns, error columns, block info) on the bin centres ``bins``, for ``kernel``
@@ -446,20 +451,21 @@ class ProfileAccumulator:
                 "blocks": nblocks}
         return mean, err, info
 
-    def _bands(self, bins: np.ndarray, kern: Kernel, grid: SubGrid):
-        """(kernel samples [value, gradient, (CDF)] on every bin's band of nodes of ``grid``, band
-        starts, their dense tiles): cached per kernel for repeated calls with the same bins."""
-        key = bins.tobytes()
-        cached = self._band_cache.get(id(kern))
-        if cached is not None and cached[0] == key:
+    def _bands(self, bins: np.ndarray, kern: Kernel, grid: SubGrid, kinds: str):
+        """(kernel samples on every bin's band of nodes of ``grid``: [value, gradient] for
+        ``kinds`` "point", [CDF] for "cdf", all three for "all"; band starts; their dense tiles):
+        cached per kernel, grid and kinds for repeated calls with the same bins."""
+        key = (id(kern), grid.origin, grid.spacing, grid.size, kinds)
+        cached = self._band_cache.get(key)
+        if cached is not None and cached[0] == bins.tobytes():
             return cached[1]
         start, u = band_offsets(bins, grid.origin, grid.spacing, grid.size,
                                 kern.cutoff + 2 * grid.spacing)
-        vals = list(kern.node_samples(u, grid.spacing))
-        if self.layout.cdf:
+        vals = [] if kinds == "cdf" else list(kern.node_samples(u, grid.spacing))
+        if kinds != "point":
             vals.append(kern.cdf(u))
         bands = (vals, start, BandTiles(vals, start) if deposit.HAVE_NUMBA else None)
-        self._band_cache[id(kern)] = (key, bands)
+        self._band_cache[key] = (bins.tobytes(), bands)
         return bands
 
     def _columns(self, length: int):
@@ -496,31 +502,41 @@ class ProfileAccumulator:
     def _raw(self, bins: np.ndarray, length: int, kernel: Kernel):
         """(raw sums: name -> (1 + blocks, bins), number of blocks): the bin values of the window
         mean (row 0) and of the block means (:meth:`_columns`), banded products for all of them
-        at once, on the kernel's (possibly coarsened) sub-grid."""
+        at once. The point deposits are read on the kernel's (possibly coarsened) sub-grid; the
+        CDF deposits always on the finest: a wider kernel of a width scan gets, through the
+        CDF, the segments between the finest kernel's quadrature threshold and its own, whose
+        1 / (y1 - y2) would amplify the coarse spacing's interpolation error (docs/coarsegrain.md
+        "Width scan")."""
         lay = self.layout
         every, first = self._every[id(kernel)]
         grid = coarsened(self.grid, every, first)
         xv, xg, xc, prefix, ngroups = self._columns(length)
         if every > 1:
-            xv, xg, xc = (restrict(x, every, first) for x in (xv, xg, xc))
-            prefix = None
+            xv, xg = (restrict(x, every, first) for x in (xv, xg))
         if prefix is None and lay.cdf:  # the CDF's constant tail below a band: running sums
             prefix = np.concatenate([np.zeros((1,) + xc.shape[1:]), np.cumsum(xc, axis=0)])
-        vals_, start, tiles = self._bands(bins, kernel, grid)
         nbins, nblk = len(bins), 1 + ngroups
+        if every == 1:  # one set of bands for all three products
+            point_bands = cdf_bands = self._bands(bins, kernel, grid, "all")
+        else:
+            point_bands = self._bands(bins, kernel, grid, "point")
+            cdf_bands = self._bands(bins, kernel, self.grid, "cdf") if lay.cdf else None
 
-        def apply(which, x):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins), a view
-            flat = x.reshape(grid.size, -1)
+        def apply(bands, which, x, size):  # (nodes, 1 + blocks, ch) -> (ch, 1 + blocks, bins)
+            vals_, start, tiles = bands
+            flat = x.reshape(size, -1)
             if tiles is not None:  # BLAS on dense tiles
                 prod = tiles.apply(which, flat)
             else:  # scipy CSR
-                prod = np.asarray(band_csr(vals_[which], start, grid.size) @ flat)
+                prod = np.asarray(band_csr(vals_[which], start, size) @ flat)
             return prod.reshape(nbins, nblk, -1).transpose(2, 1, 0)
 
-        vals, grads = apply(0, xv), apply(1, xg)
+        vals = apply(point_bands, 0, xv, grid.size)
+        grads = apply(point_bands, 1, xg, grid.size)
         if lay.cdf:
-            cdfv = apply(2, xc)
-            cdfv += prefix[start].transpose(2, 1, 0)
+            which = 2 if every == 1 else 0
+            cdfv = apply(cdf_bands, which, xc, self.grid.size)
+            cdfv += prefix[cdf_bands[1]].transpose(2, 1, 0)
         else:
             cdfv = np.zeros((0, nblk, nbins))
         raw = {name: vals[i] for name, i in lay.index.items()}

@@ -77,7 +77,11 @@ def test_cli_scan_width_writes_summary(tmp_path, capsys):
     assert "stop depending on w" in out or "no plateau" in out
     # one pass for both widths: the finest width's table is the one `profile` writes alone
     meta = json.loads((tmp_path / "out" / "scan_w1.json").read_text())
-    assert meta["coarse_graining"]["one_pass_widths"] == [0.5, 1.0]
+    cg = meta["coarse_graining"]
+    assert cg["one_pass_widths"] == [0.5, 1.0]
+    # w = 1 reads its point fields on every 2nd node of the w = 0.5 sub-grid, its CDF on all
+    assert cg["cdf_spacing"] == pytest.approx(cg["subgrid_spacing"]) == pytest.approx(0.5 / 20)
+    assert cg["point_spacing"] == pytest.approx(2 * cg["cdf_spacing"])
     # wide kernels on a 10 d gap: no bin is 6 d (the support 3 w) from both walls
     assert main(["scan-width", str(run), "--widths", "1.5", "2", "--out", str(stem) + "_wide",
                  "--bins", "40", "--quiet"]) == 0
@@ -121,8 +125,8 @@ def _random_frames(n=600, frames=3, seed=11):
 def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
     """One accumulator for several widths: its sub-grid is the finest width's (h = w_min / 20),
     its point-quadrature threshold the smallest. The finest width's fields equal its own pass to
-    roundoff; every width's density equals the exact kernel sums as closely as a pass of its own
-    does, its contact stress the exact line integrals within 2x of its own pass's error."""
+    roundoff; every width's density equals the exact kernel sums, and its contact stress the
+    exact line integrals, as closely as a pass of its own does."""
     frames, y, id1, d, f = _random_frames()
     kernels = [make_kernel(name, w) for w in widths]
     bins = np.linspace(3, 13, 41)
@@ -157,12 +161,11 @@ def test_one_pass_widths_equal_exact_kernel_sums(name, widths):
         print(name, k.width, {t: tuple(f"{x:.2e}" for x in v) for t, v in err.items()})
         assert err["own"][0] < bound[0] and err["own"][1] < bound[1], (k.width, err)
         # the shared pass: the density as close as its own pass (the same or finer nodes); the
-        # contact stress within 2x (segments between the finest kernel's quadrature threshold
-        # and its own go through the CDF at the coarse spacing: 1.6x for Gaussian 2.5) and
-        # within the single-pass bound
+        # contact stress too (the segments between the finest kernel's quadrature threshold and
+        # its own go through the CDF, read on the finest nodes: 1.6x its own pass's error for
+        # Gaussian 2.5 when the CDF was read on the coarse nodes; now 0.18x)
         assert err["shared"][0] <= 1.1 * err["own"][0] + 1e-12, (k.width, err)
-        assert err["shared"][1] <= 2.0 * err["own"][1] + 1e-12, (k.width, err)
-        assert err["shared"][1] < bound[1], (k.width, err)
+        assert err["shared"][1] <= 1.1 * err["own"][1] + 1e-12, (k.width, err)
     with pytest.raises(ValueError, match="not one of this accumulator's kernels"):
         shared.fields(bins, make_kernel(name, 1.7))
 
