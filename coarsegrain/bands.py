@@ -63,10 +63,13 @@ class BandTiles:
         span = last + length - first
         # all tiles of each matrix in one zero-padded (tiles, tile, max span) array
         cols = (start - first[t_of])[:, None] + np.arange(length)[None, :]
+        smax = int(span.max())
+        # one flat index into every such array (5x faster than three broadcast index arrays)
+        flat = ((t_of * tile + i_of)[:, None] * smax + cols).ravel()
         dense = []
         for v in vals:
-            m = np.zeros((ntiles, tile, int(span.max())))
-            m[t_of[:, None], i_of[:, None], cols] = v
+            m = np.zeros((ntiles, tile, smax))
+            m.reshape(-1)[flat] = v.ravel()
             dense.append(m)
         self.tiles = []  # (bin rows, first node, end node, [dense (rows, nodes) per matrix])
         for t in range(ntiles):
