@@ -516,8 +516,9 @@ class ProfileAccumulator:
         if prefix is None and lay.cdf:  # the CDF's constant tail below a band: running sums
             prefix = np.concatenate([np.zeros((1,) + xc.shape[1:]), np.cumsum(xc, axis=0)])
         nbins, nblk = len(bins), 1 + ngroups
-        if every == 1:  # one set of bands for all three products
-            point_bands = cdf_bands = self._bands(bins, kernel, grid, "all")
+        if every == 1:  # one set of bands for all the products
+            point_bands = cdf_bands = self._bands(bins, kernel, grid,
+                                                  "all" if lay.cdf else "point")
         else:
             point_bands = self._bands(bins, kernel, grid, "point")
             cdf_bands = self._bands(bins, kernel, self.grid, "cdf") if lay.cdf else None
