@@ -356,6 +356,17 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                     xg[n, k, 1] = a[o + g1] * f
 
     @numba.njit(cache=True, nogil=True)
+    def _nb_id_rows(ids):
+        """lut[id] = the atom row of ``id`` (-1: no such atom), for ids 0 .. max(ids)."""
+        size = 0
+        for i in range(ids.shape[0]):
+            size = max(size, int(ids[i]) + 1)
+        lut = np.full(size, -1, dtype=np.int64)
+        for i in range(ids.shape[0]):
+            lut[int(ids[i])] = i
+        return lut
+
+    @numba.njit(cache=True, nogil=True)
     def _nb_contact_rows(ids, id1, id2):
         """(rows of id1 in ids, status): 0 ok, 1 unknown id, 2 a pair listed twice; one pass
         over the contacts. Each contact joins a linked list of the pairs whose lower id is the
@@ -366,12 +377,8 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         n = id1.shape[0]
         natoms = ids.shape[0]
         rows = np.empty(n, dtype=np.int64)
-        size = 0
-        for i in range(natoms):
-            size = max(size, int(ids[i]) + 1)
-        lut = np.full(size, -1, dtype=np.int64)
-        for i in range(natoms):
-            lut[int(ids[i])] = i
+        lut = _nb_id_rows(ids)
+        size = lut.shape[0]
         head = np.full(natoms, -1, dtype=np.int64)
         nxt = np.empty(n, dtype=np.int64)
         partner = np.empty(n, dtype=np.int64)
@@ -392,26 +399,20 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
                 j = nxt[j]
                 steps += 1
                 if steps > _LIST_STEPS:
-                    return _nb_contact_rows_buckets(ids, id1, id2)
+                    return _nb_contact_rows_buckets(lut, natoms, id1, id2)
             partner[c] = high
             nxt[c] = head[low]
             head[low] = c
         return rows, 0
 
     @numba.njit(cache=True, nogil=True)
-    def _nb_contact_rows_buckets(ids, id1, id2):
-        """:func:`_nb_contact_rows` for frames with hubs: pairs bucketed by the row of their
-        lower id (a counting sort, arrays of the atom count); each bucket is checked for a
-        repeat pairwise, or sorted when it holds more than 32 pairs."""
+    def _nb_contact_rows_buckets(lut, natoms, id1, id2):
+        """:func:`_nb_contact_rows` for frames with hubs (``lut``: :func:`_nb_id_rows`): pairs
+        bucketed by the row of their lower id (a counting sort, arrays of the atom count); each
+        bucket is checked for a repeat pairwise, or sorted when it holds more than 32 pairs."""
         n = id1.shape[0]
-        natoms = ids.shape[0]
         rows = np.empty(n, dtype=np.int64)
-        size = 0
-        for i in range(natoms):
-            size = max(size, int(ids[i]) + 1)
-        lut = np.full(size, -1, dtype=np.int64)
-        for i in range(natoms):
-            lut[int(ids[i])] = i
+        size = lut.shape[0]
         low = np.empty(n, dtype=np.int64)  # row of the lower id of each pair
         start = np.zeros(natoms + 1, dtype=np.int64)
         for c in range(n):
