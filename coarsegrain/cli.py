@@ -87,15 +87,11 @@ def main(argv: list[str] | None = None) -> int:
             return _grid(args, case)
         widths = [args.width] if args.command == "profile" else args.widths
         _check_widths(widths)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            # every width from one pass over the frames (the deposits are shared)
-            results = coarse_grain_widths(args.inputs, case, kernel=args.kernel, widths=widths,
-                                          bins=args.bins, skip_time=args.skip,
-                                          skip_strain=args.skip_strain, dt=args.dt,
-                                          show_progress=not args.quiet, reader=args.reader)
-        for msg in dict.fromkeys(str(c.message) for c in caught):  # once each (per width)
-            print(f"coarsegrain: warning: {msg}", file=sys.stderr)
+        # every width from one pass over the frames (the deposits are shared)
+        results = _warning_once(lambda: coarse_grain_widths(
+            args.inputs, case, kernel=args.kernel, widths=widths, bins=args.bins,
+            skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
+            show_progress=not args.quiet, reader=args.reader))
         done = []
         for w, (table, meta) in zip(widths, results, strict=True):
             out = args.out if args.command == "profile" else \
@@ -113,6 +109,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _warning_once(run):
+    """run(), its warnings printed once each (a width scan raises each once per width)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        results = run()
+    for msg in dict.fromkeys(str(c.message) for c in caught):
+        print(f"coarsegrain: warning: {msg}", file=sys.stderr)
+    return results
+
+
 def _check_widths(widths) -> None:
     """Before any frame is read: kernel widths distinct and > 0."""
     if len(set(widths)) != len(widths) or min(widths) <= 0:
@@ -127,15 +133,10 @@ def _grid(args, case) -> int:
         raise DumpError(f"--out {args.out}: must end in {' or '.join(GRID_SUFFIXES)}")
     widths = args.widths or [args.width]
     _check_widths(widths)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        results = grid_fields_widths(args.inputs, case, kernel=args.kernel, widths=widths,
-                                     bins_x=args.bins_x, bins_y=args.bins_y,
-                                     skip_time=args.skip, skip_strain=args.skip_strain,
-                                     dt=args.dt, show_progress=not args.quiet,
-                                     reader=args.reader)
-    for msg in dict.fromkeys(str(c.message) for c in caught):  # once each (per width)
-        print(f"coarsegrain: warning: {msg}", file=sys.stderr)
+    results = _warning_once(lambda: grid_fields_widths(
+        args.inputs, case, kernel=args.kernel, widths=widths, bins_x=args.bins_x,
+        bins_y=args.bins_y, skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
+        show_progress=not args.quiet, reader=args.reader))
     done = []
     for w, (xc, yc, fields, meta, x_avg) in zip(widths, results, strict=True):
         path = out if args.widths is None else out.with_name(f"{out.stem}_w{w:g}{out.suffix}")
