@@ -11,7 +11,11 @@ routes check the coordinate classes by identity; a reader's frame layout is part
 the MDAnalysis comparison is skipped unless it matches). The width-scan rows (``--only "width
 scan"``) time the current package only: a scan of w = 0.5, 1, 2 in one pass vs a pass per width;
 so does ``deposit loops alone``: only the three compiled loops of each frame (the floor of the
-per-frame work), on frames in memory. One BLAS thread: the goal is per core.
+per-frame work), on frames in memory, and the ``read-ahead thread`` rows: the pipeline's
+reading (``readers.run_frames``: a second thread reads the next frames while the compiled loops
+run). The ``from storage`` rows read files whose pages were evicted from the page cache before
+each pass (``posix_fadvise`` DONTNEED). One BLAS thread: the goal is per core (all other rows
+use one thread).
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
@@ -129,11 +133,12 @@ def main():
         atoms = sorted((d / "dumps").glob("atoms.*"), key=lambda p: int(p.name.split(".")[1]))
         contacts = sorted((d / "dumps").glob("contacts.*"),
                           key=lambda p: int(p.name.split(".")[1]))
-        def rate(label, frames_iter, cg, current_only=False):
+        def rate(label, frames_iter, cg, current_only=False, before_pass=None):
             """Best of ``--repeat`` passes (frames_iter(readers module): a fresh iterator);
             with --before, every row (unless ``current_only``) is timed for both versions,
-            each with its own readers, interleaved. Returns the seconds per frame of the
-            current version (None for a row left out by --only)."""
+            each with its own readers, interleaved; ``before_pass()`` runs, untimed, before
+            each pass. Returns the seconds per frame of the current version (None for a row
+            left out by --only)."""
             if args.only is not None and args.only not in label:
                 return None
             best = {}
@@ -141,6 +146,8 @@ def main():
             for _ in range(args.repeat):
                 for tag, (cls, geo_, kern_, rd) in versions:
                     acc = cls(geo_, kern_, 2, grid_lo=0, grid_hi=h) if cg else None
+                    if before_pass is not None:
+                        before_pass()
                     t0 = time.perf_counter()
                     count = 0
                     for a, c in frames_iter(rd):
@@ -194,6 +201,24 @@ def main():
                     lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), False)
         t_bbcg = rate("read + coarse-grain binary (+ binary contacts)",
                       lambda rd: rd.iter_run_frames([d / "atoms.bin"], bin_contacts), True)
+        # the pipeline's way: frames read ahead by a second thread (readers.run_frames), which
+        # the accumulator's compiled loops (nogil) leave the GIL to; the current package only
+        def all_binary_frames(rd):
+            return rd.iter_run_frames([d / "atoms.bin"], bin_contacts)
+
+        def ahead(rd):
+            return readers.run_frames([d / "atoms.bin"], bin_contacts)
+
+        t_bbra = rate(READ_AHEAD_LABEL, ahead, True, current_only=True)
+        # the same files read from storage: their pages evicted from the page cache before
+        # each pass (a campaign's dumps outgrow the cache; the DEM runner's fresh ones are in it)
+        all_binary = [d / "atoms.bin", *bin_contacts]
+        t_sb = rate("read binary atoms + binary contacts, from storage", all_binary_frames,
+                    False, before_pass=lambda: evict(all_binary))
+        t_sbcg = rate("read + coarse-grain binary (+ binary contacts), from storage",
+                      all_binary_frames, True, before_pass=lambda: evict(all_binary))
+        t_sbra = rate(READ_AHEAD_LABEL + ", from storage", ahead, True, current_only=True,
+                      before_pass=lambda: evict(all_binary))
         if args.only is None or args.only in SCAN_LABEL:
             width_scan(args, n, h, lambda: readers.iter_run_frames([d / "atoms.bin"],
                                                                    bin_contacts))
@@ -238,10 +263,31 @@ def main():
         if None not in (t_bb, t_bbcg):
             print(f"all binary (atoms + contacts): (read+cg)/read {t_bbcg / t_bb:.2f}; "
                   f"coarse-graining beyond the read / read {(t_bbcg - t_bb) / t_bb:.2f}")
+        if None not in (t_bb, t_bbra):
+            print(f"all binary, read-ahead thread: (read+cg)/read {t_bbra / t_bb:.2f}")
+        if None not in (t_sb, t_sbcg, t_sbra, t_bb):
+            print(f"all binary, from storage: (read+cg)/read {t_sbcg / t_sb:.2f}, with the "
+                  f"read-ahead thread {t_sbra / t_sb:.2f} (read from storage / from the page "
+                  f"cache {t_sb / t_bb:.1f}x"
+                  + ("; eviction had no effect: a RAM file system?)" if t_sb < 2 * t_bb
+                     else ")"))
         if None not in (t_bb, t_loops):
             print(f"all binary: the compiled deposit loops alone / read {t_loops / t_bb:.2f}")
 
 
+def evict(paths):
+    """Drop the files' pages from the page cache (written back first: dirty pages stay), so the
+    next read comes from storage (``posix_fadvise`` DONTNEED; no effect on a RAM file system)."""
+    for p in paths:
+        fd = os.open(p, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+        finally:
+            os.close(fd)
+
+
+READ_AHEAD_LABEL = "read + coarse-grain binary (+ binary contacts), read-ahead thread"
 LOOPS_LABEL = "deposit loops alone (compiled, in memory, + contacts)"
 SCAN_WIDTHS = (0.5, 1.0, 2.0)
 SCAN_LABEL = f"width scan w = {', '.join(f'{w:g}' for w in SCAN_WIDTHS)} (all binary)"

@@ -32,6 +32,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reader", choices=list(READERS), default="fast",
                    help="atom dump reader: fast (default) or mdanalysis (optional MDAnalysis; "
                         "LAMMPS text dumps, float32)")
+    p.add_argument("--read-ahead", type=int, default=2, metavar="N",
+                   help="frames read ahead by a second thread while the last one is "
+                        "coarse-grained (fast reader; default 2; 0: no reading thread)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -82,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
                             "(flow axis) and --bins-y (gradient axis)")
         if args.bins is not None and args.bins < 1:
             raise DumpError(f"--bins {args.bins}: must be >= 1")
+        if args.read_ahead < 0:
+            raise DumpError(f"--read-ahead {args.read_ahead}: must be >= 0 frames")
         case = load_case(_case_path(args))
         if args.command == "grid":
             return _grid(args, case)
@@ -91,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         results = _warning_once(lambda: coarse_grain_widths(
             args.inputs, case, kernel=args.kernel, widths=widths, bins=args.bins,
             skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
-            show_progress=not args.quiet, reader=args.reader))
+            show_progress=not args.quiet, reader=args.reader, read_ahead=args.read_ahead))
         done = []
         for w, (table, meta) in zip(widths, results, strict=True):
             out = args.out if args.command == "profile" else \
@@ -136,7 +141,7 @@ def _grid(args, case) -> int:
     results = _warning_once(lambda: grid_fields_widths(
         args.inputs, case, kernel=args.kernel, widths=widths, bins_x=args.bins_x,
         bins_y=args.bins_y, skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
-        show_progress=not args.quiet, reader=args.reader))
+        show_progress=not args.quiet, reader=args.reader, read_ahead=args.read_ahead))
     done = []
     for w, (xc, yc, fields, meta, x_avg) in zip(widths, results, strict=True):
         path = out if args.widths is None else out.with_name(f"{out.stem}_w{w:g}{out.suffix}")

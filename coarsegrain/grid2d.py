@@ -271,19 +271,21 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
                        widths=(1.0,), bins_x: int = 40, bins_y: int = 40,
                        skip_time: float | None = None, skip_strain: float | None = None,
                        dt: float | None = None, show_progress: bool = False,
-                       reader: str = "fast"):
+                       reader: str = "fast", read_ahead: int | None = None):
     """:func:`grid_fields` for several kernel widths from one pass over the frames: each frame is
     read and its points and weights (:func:`grid_deposits`) made once, then summed with every
     width's kernel on the same bins. A list of (x centres, y centres, fields, metadata,
     x-averaged profiles :attr:`GridAccumulator.x_averages`), one per width in the order given.
-    ``reader``: ``fast`` or ``mdanalysis`` for the atom dumps (readers.iter_atom_dump)."""
+    ``reader``: ``fast`` or ``mdanalysis`` for the atom dumps (readers.iter_atom_dump);
+    ``read_ahead``: frames read ahead by a second thread (:func:`.readers.run_frames`;
+    default 2, 0: read in this thread)."""
     from pathlib import Path
 
     from .geometry import profile_geometry
     from .kernels import make_kernel
     from .pipeline import _gather, _name_step_in, make_window, read_manifest
     from .profile import progress
-    from .readers import iter_atom_dump, iter_run_frames
+    from .readers import iter_atom_dump, run_frames
 
     if bins_x < 2 or bins_y < 2:
         raise DumpError(f"--bins-x {bins_x} --bins-y {bins_y}: need at least 2 bins each")
@@ -309,7 +311,7 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
     if show_progress and len(atom_files) > 1:
         total = sum(1 for p in atom_files if _name_step_in(p, window))
     done = 0
-    for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window, reader=reader):
+    for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
         if accs is None:
             q = atoms.col("xyz"[co.gradient_axis])
             shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))

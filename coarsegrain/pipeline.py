@@ -18,7 +18,7 @@ import pandas as pd
 from .geometry import profile_geometry
 from .kernels import make_kernel
 from .profile import ProfileAccumulator, progress
-from .readers import DumpError, dump_files, iter_atom_dump, iter_dump, iter_run_frames
+from .readers import DumpError, dump_files, iter_atom_dump, iter_dump, run_frames
 
 DEFAULT_BIN_SPACING = 0.25  # in grain diameters
 
@@ -130,7 +130,7 @@ def coarse_grain(inputs: list[Path], case: dict, *, kernel: str = "gaussian", wi
                  **options):
     """Coarse-grain dumps of one case; returns (table DataFrame, metadata dict). Options as
     :func:`coarse_grain_widths` (bins, skip_time, skip_strain, dt, manifest, show_progress,
-    reader)."""
+    reader, read_ahead)."""
     return coarse_grain_widths(inputs, case, kernel=kernel, widths=[width], **options)[0]
 
 
@@ -138,11 +138,14 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
                         widths: list[float], bins: int | None = None,
                         skip_time: float | None = None, skip_strain: float | None = None,
                         dt: float | None = None, manifest: dict | None = None,
-                        show_progress: bool = False, reader: str = "fast"):
+                        show_progress: bool = False, reader: str = "fast",
+                        read_ahead: int | None = None):
     """Coarse-grain dumps of one case for each kernel width of ``widths`` in ONE pass over the
     frames (the deposits are shared, see :class:`.profile.ProfileAccumulator`); returns
     [(table DataFrame, metadata dict)] in the order of ``widths``. ``reader``: ``fast`` or
-    ``mdanalysis`` for the atom dumps (readers.iter_atom_dump)."""
+    ``mdanalysis`` for the atom dumps (readers.iter_atom_dump); ``read_ahead``: frames read
+    ahead by a second thread (:func:`.readers.run_frames`; default 2, 0: read in this
+    thread)."""
     geo = profile_geometry(case["geometry"])
     dim = int(case.get("dimension", 2))
     widths = [float(w) for w in widths]
@@ -164,7 +167,7 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
         total = sum(1 for p in atom_files if _name_step_in(p, window))
     acc = None
     done = 0
-    for atoms, contacts in iter_run_frames(atom_files, contact_files, keep=window, reader=reader):
+    for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
         if acc is None:
             acc = _accumulator(atoms, geo, kerns, dim)
         acc.add(atoms, contacts)

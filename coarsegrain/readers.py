@@ -5,7 +5,8 @@ grow with the number of frames. Rows are parsed in one call per frame (pandas' C
 ``numpy.frombuffer`` for binary), never line by line in Python. Every problem raises
 :class:`DumpError` whose message names the file, the frame (timestep) and what was expected.
 
-Frames of a run directory are paired by timestep with :func:`iter_run_frames`.
+Frames of a run directory are paired by timestep with :func:`iter_run_frames`;
+:func:`read_ahead` reads them in a second thread while the caller works on the last one.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from __future__ import annotations
 import gzip
 import io
 import os
+import queue
 import re
 import struct
+import threading
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -553,3 +556,79 @@ def iter_run_frames(atom_files: list[Path], contact_files: list[Path],
         if keep is None or keep(extra.step):
             raise DumpError(f"{extra.source}: contact frame step {extra.step} has no atom frame "
                             "of the same step")
+
+
+def run_frames(atom_files: list[Path], contact_files: list[Path],
+               keep: Callable[[int], bool] | None = None, reader: str = "fast",
+               ahead: int | None = None) -> Iterator[tuple[Frame, Frame | None]]:
+    """:func:`iter_run_frames`, read ``ahead`` frames (default READ_AHEAD_FRAMES) ahead of the
+    caller by a second thread (:func:`read_ahead`) with the fast reader; with the MDAnalysis
+    reader in this thread (it sets process-wide warning filters while it reads)."""
+    ahead = READ_AHEAD_FRAMES if ahead is None else int(ahead)
+    if ahead < 0:
+        raise DumpError(f"read-ahead {ahead}: must be >= 0 frames")
+    frames = iter_run_frames(atom_files, contact_files, keep=keep, reader=reader)
+    return read_ahead(frames, ahead if reader == "fast" else 0)
+
+
+# --------------------------------------------------------------------------- read-ahead
+
+class _Raised:
+    """An exception of the reading thread, carried to the consumer in frame order."""
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+_DONE = object()
+READ_AHEAD_FRAMES = 2  # frames read ahead by the pipeline's reading thread
+
+
+def read_ahead(items: Iterable, depth: int = 2) -> Iterator:
+    """The items of ``items`` in order, produced by a second thread up to ``depth`` items ahead
+    of the consumer: reading (system calls, copies, decompression and text parsing, which
+    release the GIL) overlaps the consumer's compiled coarse-graining loops (``nogil``), so a
+    run's reading time hides behind its coarse-graining. Memory: ``depth`` items more.
+
+    An error of the reader reaches the consumer where the item it was making would have: after
+    every earlier item, as the same exception. Closing this generator early (``break``, an
+    error of the consumer) stops the thread after the item it is making and closes ``items``.
+    ``depth`` 0 gives ``items`` as they are, in this thread."""
+    if depth <= 0:
+        yield from items
+        return
+    out: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce():
+        it = iter(items)
+        try:
+            for item in it:
+                out.put(item)
+                if stop.is_set():
+                    return
+            out.put(_DONE)
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer, in order
+            out.put(_Raised(e))
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=produce, name="coarsegrain-read-ahead", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = out.get()
+            if item is _DONE:
+                return
+            if isinstance(item, _Raised):
+                raise item.error
+            yield item
+    finally:
+        stop.set()
+        while worker.is_alive():  # unblock a put on the full queue, then let it finish
+            try:
+                out.get_nowait()
+            except queue.Empty:
+                worker.join(0.01)

@@ -6,6 +6,7 @@ import gzip
 import json
 import shutil
 import subprocess
+import threading
 import warnings
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from coarsegrain.cli import main
 from coarsegrain.geometry import profile_geometry
 from coarsegrain.kernels import KERNELS, make_kernel
 from coarsegrain.profile import ProfileAccumulator, exact_point_sum
-from coarsegrain.readers import DumpError, Frame, iter_dump, iter_run_frames
+from coarsegrain.readers import DumpError, Frame, iter_dump, iter_run_frames, run_frames
 
 ATOM_COLS = ("id type radius mass x y z vx vy vz omegax omegay omegaz "
              "vxx vyy vzz vxy vxz vyz").split()
@@ -454,6 +455,68 @@ def test_contact_frames_paired_by_step(tmp_path):
     assert [(a.step, c.step) for a, c in pairs] == [(100, 100), (200, 200), (300, 300)]
     with pytest.raises(DumpError, match="atom frame step 200 has no contact frame"):
         list(iter_run_frames(atoms, [contacts[0], contacts[2]]))
+
+
+def _run_files(run):
+    def files(prefix):
+        return sorted((run / "dumps").glob(prefix + ".*"), key=lambda p: int(p.name.split(".")[1]))
+    return files("atoms"), files("contacts")
+
+
+def _read_until_error(frames):
+    """(steps read, the error's message or None)."""
+    steps = []
+    try:
+        for a, _ in frames:
+            steps.append(a.step)
+    except DumpError as e:
+        return steps, str(e)
+    return steps, None
+
+
+def _reading_threads():
+    return [t for t in threading.enumerate() if t.name == "coarsegrain-read-ahead"]
+
+
+def test_read_ahead_gives_the_same_frames_and_the_same_errors_in_place(tmp_path):
+    run = synthetic_run(tmp_path, steps=(100, 200, 300, 400, 500))
+    atoms, contacts = _run_files(run)
+    plain = list(iter_run_frames(atoms, contacts))
+    ahead = list(run_frames(atoms, contacts, ahead=2))
+    assert [a.step for a, _ in ahead] == [a.step for a, _ in plain] == [100, 200, 300, 400, 500]
+    for (a, c), (a2, c2) in zip(plain, ahead, strict=True):
+        assert np.array_equal(a.data, a2.data) and np.array_equal(c.data, c2.data)
+    # a frame cut short: the frames before it arrive, then the error the plain reader raises
+    raw = atoms[3].read_bytes()
+    atoms[3].write_bytes(raw[: len(raw) // 2])
+    want = _read_until_error(iter_run_frames(atoms, contacts))
+    assert want[0] == [100, 200, 300] and "atoms.400.dump.gz" in want[1]
+    for depth in (1, 2, 8):
+        assert _read_until_error(run_frames(atoms, contacts, ahead=depth)) == want
+    assert not _reading_threads()
+    # stopping early stops the reading thread and closes the files' generators
+    frames = run_frames(atoms[:3], contacts[:3], ahead=1)
+    assert next(frames)[0].step == 100 and len(_reading_threads()) == 1
+    frames.close()
+    assert not _reading_threads()
+    with pytest.raises(DumpError, match="read-ahead -1: must be >= 0"):
+        run_frames(atoms, contacts, ahead=-1)
+
+
+def test_fields_are_the_same_with_and_without_the_reading_thread(tmp_path, capsys):
+    from coarsegrain.pipeline import coarse_grain
+    run = synthetic_run(tmp_path, steps=(100, 150, 200, 250, 300))
+    case = {"name": "synth", "geometry": "plane_shear", "dimension": 2,
+            "loading": {"wall_velocity": 1.0}}
+    t0, m0 = coarse_grain([run], case, bins=20, read_ahead=0)
+    t2, m2 = coarse_grain([run], case, bins=20)
+    assert m0["window"]["frames"] == m2["window"]["frames"] == 5
+    assert t0.columns.equals(t2.columns)
+    assert np.array_equal(t0.to_numpy(), t2.to_numpy(), equal_nan=True)
+    assert main(["profile", str(run), "--out", str(tmp_path / "f.csv"), "--read-ahead",
+                 "-2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["coarsegrain: error: --read-ahead -2: must be >= 0 frames"]
 
 
 def test_cli_writes_contract_table_and_json(tmp_path, capsys):
