@@ -588,7 +588,8 @@ def read_ahead(items: Iterable, depth: int = 2) -> Iterator:
     """The items of ``items`` in order, produced by a second thread up to ``depth`` items ahead
     of the consumer: reading (system calls, copies, decompression and text parsing, which
     release the GIL) overlaps the consumer's compiled coarse-graining loops (``nogil``), so a
-    run's reading time hides behind its coarse-graining. Memory: ``depth`` items more.
+    run's reading time hides behind its coarse-graining. Memory: at most ``depth`` + 1 items
+    more (those queued and the one being read).
 
     An error of the reader reaches the consumer where the item it was making would have: after
     every earlier item, as the same exception. Closing this generator early (``break``, an
