@@ -283,8 +283,8 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
 
     from .geometry import profile_geometry
     from .kernels import make_kernel
-    from .pipeline import _gather, _name_step_in, make_window, read_manifest
-    from .profile import progress
+    from .pipeline import _gather, make_window, read_manifest
+    from .progress import ReadProgress
     from .readers import iter_atom_dump, run_frames
 
     if bins_x < 2 or bins_y < 2:
@@ -307,27 +307,27 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
         raise DumpError(f"{atom_files[0]}: no frames")
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
     accs, span = None, None
-    total = None
-    if show_progress and len(atom_files) > 1:
-        total = sum(1 for p in atom_files if _name_step_in(p, window))
     done = 0
-    for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
-        if accs is None:
-            q = atoms.col("xyz"[co.gradient_axis])
-            shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))
-            if hi is None:
-                lo, hi = atoms.box[co.gradient_axis] - shift
-            span = (float(lo), float(hi))
-            length = float(atoms.lengths[co.flow_axis])
-            xc = (np.arange(bins_x) + 0.5) * length / bins_x
-            yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
-            accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
-        dep = grid_deposits(geo, dim, atoms, contacts)
-        for acc in accs:
-            acc.add_deposits(dep)
-        done += 1
-        if total and (done % max(1, total // 20) == 0 or done == total):
-            progress(done, total)
+    shown = ReadProgress(atom_files, show_progress)
+    try:
+        for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
+            if accs is None:
+                q = atoms.col("xyz"[co.gradient_axis])
+                shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))
+                if hi is None:
+                    lo, hi = atoms.box[co.gradient_axis] - shift
+                span = (float(lo), float(hi))
+                length = float(atoms.lengths[co.flow_axis])
+                xc = (np.arange(bins_x) + 0.5) * length / bins_x
+                yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
+                accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
+            dep = grid_deposits(geo, dim, atoms, contacts)
+            for acc in accs:
+                acc.add_deposits(dep)
+            done += 1
+            shown.update(done, atoms)
+    finally:
+        shown.close()
     if accs is None:
         raise DumpError(f"no frames between steps {window.start_step} and {window.end_step} "
                         f"in {atom_files[0].parent}")

@@ -17,7 +17,8 @@ import pandas as pd
 
 from .geometry import profile_geometry
 from .kernels import make_kernel
-from .profile import ProfileAccumulator, progress
+from .profile import ProfileAccumulator
+from .progress import ReadProgress
 from .readers import DumpError, dump_files, iter_atom_dump, iter_dump, run_frames
 
 DEFAULT_BIN_SPACING = 0.25  # in grain diameters
@@ -162,18 +163,18 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
     if first is None:
         raise DumpError(f"{atom_files[0]}: no frames")
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
-    total = None
-    if len(atom_files) > 1:
-        total = sum(1 for p in atom_files if _name_step_in(p, window))
     acc = None
     done = 0
-    for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
-        if acc is None:
-            acc = _accumulator(atoms, geo, kerns, dim)
-        acc.add(atoms, contacts)
-        done += 1
-        if show_progress and total and (done % max(1, total // 20) == 0 or done == total):
-            progress(done, total)
+    shown = ReadProgress(atom_files, show_progress)
+    try:
+        for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
+            if acc is None:
+                acc = _accumulator(atoms, geo, kerns, dim)
+            acc.add(atoms, contacts)
+            done += 1
+            shown.update(done, atoms)
+    finally:
+        shown.close()
     if acc is None:
         raise DumpError(f"no frames between steps {window.start_step} and {window.end_step} "
                         f"in {atom_files[0].parent}")
@@ -231,12 +232,6 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
         out.append((_table(geo.coordinate, centres, mean, err),
                     {"case": case, "coarse_graining": cg, **copy.deepcopy(meta)}))
     return out
-
-
-def _name_step_in(path: Path, window: Window) -> bool:
-    from .readers import _step_of_name
-    s = _step_of_name(path)
-    return s < 0 or window(s)
 
 
 ORIGINS = {"low_wall": "mean centre line of the low-wall grains (type 2)",

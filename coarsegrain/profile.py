@@ -28,7 +28,6 @@ Several kernels (a width scan) share one pass: see :class:`ProfileAccumulator`.
 from __future__ import annotations
 
 import math
-import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -628,10 +627,3 @@ def checked_contact_rows(atoms: Frame, contacts: Frame) -> np.ndarray:
 def _virial_pairs():
     return [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 
-
-def progress(done: int, total: int | None, stream=sys.stderr) -> None:
-    if total:
-        stream.write(f"\rcoarsegrain: {done}/{total} frames")
-        if done == total:
-            stream.write("\n")
-    stream.flush()

@@ -52,6 +52,8 @@ class Frame:
     columns: list[str]
     data: np.ndarray  # (rows, len(columns)) float64
     source: str
+    # the fraction of its file read once this frame was (progress; None: not known)
+    read_fraction: float | None = field(default=None, compare=False)
     # contiguous copies of some columns (:meth:`gather`); ``data`` must not change after it
     _gathered: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -121,6 +123,9 @@ class _Buffer:
     def __init__(self, data: bytes):
         self.data, self.pos = data, 0
 
+    def fraction(self) -> float:
+        return self.pos / len(self.data) if self.data else 1.0
+
     def readline(self) -> bytes:
         end = self.data.find(b"\n", self.pos)
         end = len(self.data) if end < 0 else end + 1
@@ -140,11 +145,19 @@ class _Buffer:
 class _Stream:
     """A (compressed) file read line by line, for dumps too large to hold in memory."""
 
-    def __init__(self, f):
-        self.f = f
+    def __init__(self, f, size: int):
+        self.f, self.size = f, size
 
     def readline(self) -> bytes:
         return self.f.readline()
+
+    def fraction(self) -> float:
+        """Of the file on disk (a gzip file's compressed bytes taken in so far)."""
+        raw = getattr(self.f, "fileobj", None) or self.f
+        try:
+            return min(1.0, raw.tell() / self.size) if self.size else 1.0
+        except (OSError, ValueError, AttributeError):  # pragma: no cover - not seekable
+            return None
 
     def rows(self, n: int) -> tuple[bytes, int]:
         rows = [self.f.readline() for _ in range(n)]
@@ -154,9 +167,10 @@ class _Stream:
 
 def _load_text(path: Path):
     """(reader object, file to close or None) for a plain or gzip text dump."""
-    if path.stat().st_size > WHOLE_FILE_BYTES:
+    size = path.stat().st_size
+    if size > WHOLE_FILE_BYTES:
         f = _open_text(path)
-        return _Stream(f), f
+        return _Stream(f, size), f
     packed = path.read_bytes()
     if packed[:2] != b"\x1f\x8b":
         return _Buffer(packed), None
@@ -255,7 +269,7 @@ def _read_text_frame(f, first: bytes, path: Path, keep) -> Frame:
         data = np.empty((0, len(columns)))
     else:
         data = _parse_rows(rows, n, len(columns), path, step)
-    return Frame(step, kind, box, boundary, columns, data, str(path))
+    return Frame(step, kind, box, boundary, columns, data, str(path), f.fraction())
 
 
 def _parse_rows(rows: bytes, n: int, ncol: int, path, step) -> np.ndarray:
@@ -396,7 +410,8 @@ def _binary_frames(path: Path, f, keep) -> Iterator[Frame]:
             data = values.reshape(natoms, size_one)  # rows x columns, as in the file
         if names is None:
             names = _binary_names(path, columns)
-        yield Frame(step, kind, box, boundary, names, data, str(path))
+        yield Frame(step, kind, box, boundary, names, data, str(path),
+                    f.tell() / size if size else 1.0)
 
 
 _COMPUTE_COLUMN = re.compile(r"c_([A-Za-z0-9_]+)\[(\d+)\]$")

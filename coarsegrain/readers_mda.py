@@ -80,6 +80,7 @@ def iter_mda_dump(path: str | Path, keep: Callable[[int], bool] | None = None
         if hasattr(atoms, attr):
             static[name] = np.asarray(getattr(atoms, attr), dtype=float)
     frames = iter(u.trajectory)
+    nframes = max(1, len(u.trajectory))
     index = -1
     while True:
         with warnings.catch_warnings():
@@ -97,7 +98,8 @@ def iter_mda_dump(path: str | Path, keep: Callable[[int], bool] | None = None
                             f"{dims[3:].tolist()}): not supported")
         box = np.column_stack([np.zeros(3), np.asarray(dims[:3], dtype=float)])
         if keep is not None and not keep(step):  # header only, as the fast reader
-            yield Frame(step, "atoms", box, "pp pp pp", [], np.empty((0, 0)), str(path))
+            yield Frame(step, "atoms", box, "pp pp pp", [], np.empty((0, 0)), str(path),
+                        (index + 1) / nframes)
             continue
         cols = dict(static)
         pos = np.asarray(ts.positions, dtype=float)
@@ -116,4 +118,5 @@ def iter_mda_dump(path: str | Path, keep: Callable[[int], bool] | None = None
         data = np.empty((n, len(names)), order="F")
         for i, name in enumerate(names):
             data[:, i] = cols[name]
-        yield Frame(step, "atoms", box, "pp pp pp", names, data, str(path))
+        yield Frame(step, "atoms", box, "pp pp pp", names, data, str(path),
+                    (index + 1) / nframes)

@@ -519,6 +519,44 @@ def test_fields_are_the_same_with_and_without_the_reading_thread(tmp_path, capsy
     assert err == ["coarsegrain: error: --read-ahead -2: must be >= 0 frames"]
 
 
+def _progress_lines(err):
+    """(frames, percent) of each progress line written to stderr."""
+    import re
+    assert err.endswith("\n")  # the last progress line is ended
+    return [(int(m[1]), int(m[2])) for m in re.finditer(r"\r?coarsegrain: (\d+) frames, "
+                                                          r"(\d+)% read", err)]
+
+
+def test_progress_counts_the_files_and_the_bytes_read(tmp_path, capsys):
+    from coarsegrain.pipeline import coarse_grain
+    steps = tuple(range(100, 2100, 100))
+    run = synthetic_run(tmp_path, steps=steps)
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest["measured_phase"]["end_step"] = steps[-1]
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    case = {"name": "synth", "geometry": "plane_shear", "dimension": 2,
+            "loading": {"wall_velocity": 1.0}}
+    # one file per frame (the DEM runner's): every 5 % of the 20 files, the last at 100 %
+    coarse_grain([run], case, bins=10, show_progress=True)
+    lines = _progress_lines(capsys.readouterr().err)
+    assert lines == [(k, 5 * k) for k in range(1, 21)]
+    # one file of all 20 frames: by its bytes, rising in steps of >= 5 %, ending at 100 %
+    frames = [next(iter_dump(p)) for p in _run_files(run)[0]]
+    one = tmp_path / "all.dump.gz"
+    write_text_dump(one, [(f.step, f.columns, f.data, f.box) for f in frames])
+    fractions = [f.read_fraction for f in iter_dump(one)]
+    assert fractions[-1] == 1.0 and np.all(np.diff(fractions) > 0)
+    assert fractions == pytest.approx(np.arange(1, 21) / 20, abs=0.01)  # frames of one size
+    with pytest.warns(UserWarning, match="no contact dumps"):
+        coarse_grain([one], case, bins=10, show_progress=True, dt=0.01)
+    lines = _progress_lines(capsys.readouterr().err)
+    assert lines[-1] == (20, 100) and [n for n, _ in lines] == sorted(n for n, _ in lines)
+    assert all(b - a >= 5 for (_, a), (_, b) in zip(lines, lines[1:], strict=False))
+    assert len(lines) == 20  # frames of 5 % each
+    coarse_grain([run], case, bins=10, show_progress=False)
+    assert capsys.readouterr().err == ""
+
+
 def test_cli_writes_contract_table_and_json(tmp_path, capsys):
     run = synthetic_run(tmp_path)
     out = tmp_path / "out" / "fields.csv"
@@ -598,6 +636,9 @@ def test_binary_dump_equals_text_dump_of_same_run(tmp_path):
     text = list(iter_dump(tmp_path / "atoms.txt"))
     binary = list(iter_dump(tmp_path / "atoms.bin"))
     assert [f.step for f in binary] == [0, 50, 100, 150, 200] == [f.step for f in text]
+    for frames in (text, binary):  # the fraction of the file read: frames of about one size
+        assert [f.read_fraction for f in frames] == pytest.approx([0.2, 0.4, 0.6, 0.8, 1.0],
+                                                                 abs=0.02)
     for t, b in zip(text, binary, strict=True):
         assert b.columns == t.columns and b.boundary == t.boundary == "pp ff pp"
         assert np.array_equal(b.box, t.box)
@@ -626,6 +667,7 @@ def test_mdanalysis_reader_gives_the_same_frames_as_the_fast_reader(tmp_path):
     fast = [f for p in files for f in iter_dump(p)]
     mda = [f for p in files for f in iter_mda_dump(p)]
     assert [f.step for f in mda] == [f.step for f in fast] == [100, 200, 300]
+    assert [f.read_fraction for f in mda] == [f.read_fraction for f in fast] == [1.0] * 3
     for a, b in zip(fast, mda, strict=True):
         assert np.allclose(b.lengths, a.lengths)
         for c in ATOM_COLS:

@@ -1,0 +1,60 @@
+"""Progress of a run's reading on stderr: ``coarsegrain: N frames, P% read``.
+
+The fraction read counts the run's atom dumps file by file and, within a file, by its bytes
+(``Frame.read_fraction``), so it is right both for one file of many frames and for many files of
+one frame each (the DEM runner's). A line is written about every 5 % and at the end.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .readers import Frame
+
+STEP_PERCENT = 5
+
+
+class ReadProgress:
+    """``update(frames done, last atom frame)`` after each frame, ``close()`` at the end (or on
+    an error: it ends the line). Writes nothing when not ``enabled``."""
+
+    def __init__(self, atom_files: Sequence[Path], enabled: bool = True, stream=None):
+        self.index = {str(p): i for i, p in enumerate(atom_files)}
+        self.files = max(1, len(atom_files))
+        self.enabled = enabled
+        self.stream = sys.stderr if stream is None else stream
+        self.shown = -STEP_PERCENT  # the last percentage written
+        self.open = False  # a line written without its newline yet
+
+    def fraction(self, frame: Frame) -> float | None:
+        """Of the run's atom dumps read once ``frame`` was (None: not known)."""
+        i = self.index.get(frame.source)
+        if i is None or frame.read_fraction is None:
+            return None
+        return min(1.0, (i + frame.read_fraction) / self.files)
+
+    def update(self, done: int, frame: Frame) -> None:
+        if not self.enabled:
+            return
+        frac = self.fraction(frame)
+        if frac is None:
+            if done % 100 == 0:
+                self._write(f"coarsegrain: {done} frames")
+            return
+        percent = int(100 * frac)
+        if percent >= self.shown + STEP_PERCENT or (percent == 100 and self.shown < 100):
+            self.shown = percent
+            self._write(f"coarsegrain: {done} frames, {percent}% read")
+
+    def close(self) -> None:
+        if self.open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.open = False
+
+    def _write(self, text: str) -> None:
+        self.stream.write("\r" + text)
+        self.stream.flush()
+        self.open = True
