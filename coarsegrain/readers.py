@@ -151,8 +151,9 @@ class _Stream:
     def readline(self) -> bytes:
         return self.f.readline()
 
-    def fraction(self) -> float:
-        """Of the file on disk (a gzip file's compressed bytes taken in so far)."""
+    def fraction(self) -> float | None:
+        """Of the file on disk (a gzip file's compressed bytes taken in so far; None: a file
+        that cannot tell)."""
         raw = getattr(self.f, "fileobj", None) or self.f
         try:
             return min(1.0, raw.tell() / self.size) if self.size else 1.0
