@@ -402,6 +402,34 @@ def test_text_reader_plain_and_gzip_agree(tmp_path):
     assert np.allclose(plain[0].data, fr.data, rtol=1e-9)
 
 
+@pytest.mark.parametrize("gz", [False, True])
+def test_large_text_dumps_are_streamed_to_the_same_frames(tmp_path, monkeypatch, gz):
+    """Files above WHOLE_FILE_BYTES are read line by line: the same frames as in one go, the
+    fraction read rising to 1, and the same errors for a frame cut short."""
+    from coarsegrain import readers
+    fr = atoms_frame(np.linspace(0, 5, 200))
+    path = tmp_path / ("a.dump.gz" if gz else "a.dump")
+    write_text_dump(path, [(s, fr.columns, fr.data, fr.box) for s in range(0, 100, 10)], gz=gz)
+    whole = list(iter_dump(path))
+    monkeypatch.setattr(readers, "WHOLE_FILE_BYTES", 0)
+    streamed = list(iter_dump(path))
+    assert [f.step for f in streamed] == [f.step for f in whole] == list(range(0, 100, 10))
+    for a, b in zip(whole, streamed, strict=True):
+        assert a.columns == b.columns and np.array_equal(a.data, b.data)
+    fractions = [f.read_fraction for f in streamed]
+    assert fractions[-1] == 1.0 and np.all(np.diff(fractions) >= 0)
+    if not gz:  # plain: byte positions, frames of one size (gzip: by its read chunks)
+        assert fractions == pytest.approx(np.arange(1, 11) / 10, abs=0.01)
+    raw = gzip.decompress(path.read_bytes()) if gz else path.read_bytes()
+    cut = tmp_path / ("cut.dump.gz" if gz else "cut.dump")
+    lines = raw.decode().splitlines(keepends=True)[:-5]
+    write = gzip.open if gz else open
+    with write(cut, "wt") as f:
+        f.write("".join(lines))
+    with pytest.raises(DumpError, match=rf"{cut.name}: frame step 90: truncated: 195 of 200 rows"):
+        list(iter_dump(cut))
+
+
 def _corrupt_cases(tmp_path):
     fr = atoms_frame(np.linspace(0, 5, 20))
     good = [(0, fr.columns, fr.data, fr.box), (10, fr.columns, fr.data, fr.box)]
