@@ -13,7 +13,7 @@ from continuum.case import CaseError, load_case
 
 from .kernels import KERNELS
 from .pipeline import coarse_grain_widths, write_fields
-from .readers import READERS, DumpError
+from .readers import READ_AHEAD_FRAMES, READERS, DumpError
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -32,9 +32,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reader", choices=list(READERS), default="fast",
                    help="atom dump reader: fast (default) or mdanalysis (optional MDAnalysis; "
                         "LAMMPS text dumps, float32)")
-    p.add_argument("--read-ahead", type=int, default=2, metavar="N",
+    p.add_argument("--read-ahead", type=int, default=READ_AHEAD_FRAMES, metavar="N",
                    help="frames read ahead by a second thread while the last one is "
-                        "coarse-grained (fast reader; default 2; 0: no reading thread)")
+                        f"coarse-grained (fast reader; default {READ_AHEAD_FRAMES}; 0: no "
+                        "reading thread)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -307,27 +307,21 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
         raise DumpError(f"{atom_files[0]}: no frames")
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
     accs, span = None, None
-    done = 0
-    shown = ReadProgress(atom_files, show_progress)
-    try:
-        for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
-            if accs is None:
-                q = atoms.col("xyz"[co.gradient_axis])
-                shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))
-                if hi is None:
-                    lo, hi = atoms.box[co.gradient_axis] - shift
-                span = (float(lo), float(hi))
-                length = float(atoms.lengths[co.flow_axis])
-                xc = (np.arange(bins_x) + 0.5) * length / bins_x
-                yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
-                accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
-            dep = grid_deposits(geo, dim, atoms, contacts)
-            for acc in accs:
-                acc.add_deposits(dep)
-            done += 1
-            shown.update(done, atoms)
-    finally:
-        shown.close()
+    frames = run_frames(atom_files, contact_files, window, reader, read_ahead)
+    for atoms, contacts in ReadProgress(atom_files, show_progress).track(frames):
+        if accs is None:
+            q = atoms.col("xyz"[co.gradient_axis])
+            shift, lo, hi = geo.edges(q, atoms.col("type"), atoms.col("radius"))
+            if hi is None:
+                lo, hi = atoms.box[co.gradient_axis] - shift
+            span = (float(lo), float(hi))
+            length = float(atoms.lengths[co.flow_axis])
+            xc = (np.arange(bins_x) + 0.5) * length / bins_x
+            yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
+            accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
+        dep = grid_deposits(geo, dim, atoms, contacts)
+        for acc in accs:
+            acc.add_deposits(dep)
     if accs is None:
         raise DumpError(f"no frames between steps {window.start_step} and {window.end_step} "
                         f"in {atom_files[0].parent}")

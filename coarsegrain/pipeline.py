@@ -164,17 +164,11 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
         raise DumpError(f"{atom_files[0]}: no frames")
     window = make_window(manifest, case, skip_time, skip_strain, dt, first.step)
     acc = None
-    done = 0
-    shown = ReadProgress(atom_files, show_progress)
-    try:
-        for atoms, contacts in run_frames(atom_files, contact_files, window, reader, read_ahead):
-            if acc is None:
-                acc = _accumulator(atoms, geo, kerns, dim)
-            acc.add(atoms, contacts)
-            done += 1
-            shown.update(done, atoms)
-    finally:
-        shown.close()
+    frames = run_frames(atom_files, contact_files, window, reader, read_ahead)
+    for atoms, contacts in ReadProgress(atom_files, show_progress).track(frames):
+        if acc is None:
+            acc = _accumulator(atoms, geo, kerns, dim)
+        acc.add(atoms, contacts)
     if acc is None:
         raise DumpError(f"no frames between steps {window.start_step} and {window.end_step} "
                         f"in {atom_files[0].parent}")

@@ -8,7 +8,7 @@ one frame each (the DEM runner's). A line is written about every 5 % and at the 
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 from .readers import Frame
@@ -17,8 +17,9 @@ STEP_PERCENT = 5
 
 
 class ReadProgress:
-    """``update(frames done, last atom frame)`` after each frame, ``close()`` at the end (or on
-    an error: it ends the line). Writes nothing when not ``enabled``."""
+    """:meth:`track` a run's (atoms, contacts) frames; or ``update(frames done, last atom
+    frame)`` after each frame and ``close()`` at the end (or on an error: it ends the line).
+    Writes nothing when not ``enabled``."""
 
     def __init__(self, atom_files: Sequence[Path], enabled: bool = True, stream=None):
         self.index = {str(p): i for i, p in enumerate(atom_files)}
@@ -47,6 +48,19 @@ class ReadProgress:
         if percent >= self.shown + STEP_PERCENT or (percent == 100 and self.shown < 100):
             self.shown = percent
             self._write(f"coarsegrain: {done} frames, {percent}% read")
+
+    def track(self, frames: Iterable[tuple]) -> Iterator[tuple]:
+        """The (atoms, contacts) pairs of ``frames``, the progress shown as they pass; however
+        the loop ends, the line is ended and ``frames`` closed (a reading thread stopped)."""
+        try:
+            for done, pair in enumerate(frames, 1):
+                yield pair
+                self.update(done, pair[0])
+        finally:
+            self.close()
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()
 
     def close(self) -> None:
         if self.open:

@@ -37,6 +37,9 @@ _BOUNDARY_CHARS = "pfsm"
 _BINARY_HEAD = struct.Struct("<iiqqi6i6di")  # a frame's fixed header after the magic string
 
 
+READ_AHEAD_FRAMES = 2  # frames read ahead by the pipeline's reading thread (run_frames)
+
+
 class DumpError(ValueError):
     """A dump that cannot be read as asked; the message names file, frame and the problem."""
 
@@ -597,10 +600,9 @@ class _Raised:
 
 
 _DONE = object()
-READ_AHEAD_FRAMES = 2  # frames read ahead by the pipeline's reading thread
 
 
-def read_ahead(items: Iterable, depth: int = 2) -> Iterator:
+def read_ahead(items: Iterable, depth: int = READ_AHEAD_FRAMES) -> Iterator:
     """The items of ``items`` in order, produced by a second thread up to ``depth`` items ahead
     of the consumer: reading (system calls, copies, decompression and text parsing, which
     release the GIL) overlaps the consumer's compiled coarse-graining loops (``nogil``), so a
