@@ -295,9 +295,9 @@ SCAN_LABEL = f"width scan w = {', '.join(f'{w:g}' for w in SCAN_WIDTHS)} (all bi
 
 def deposit_loops(args, n, h, frames):
     """The floor of the per-frame work: only the three compiled loops of a frame (contact id
-    check, grain + virial deposits, contact deposits), on frames in memory with their columns
-    already gathered, into one block; no Python around them, no end-of-window fields (current
-    package). Returns the seconds per frame."""
+    check, grain + virial deposits, contact deposits: one call of
+    deposit.deposit_frame_cartesian), on frames in memory, into one block; no other Python
+    around them, no end-of-window fields (current package). Returns the seconds per frame."""
     from coarsegrain import deposit
 
     geo = profile_geometry("plane_shear")
@@ -306,23 +306,21 @@ def deposit_loops(args, n, h, frames):
     lay, grid = acc.layout, acc.grid
     out = np.zeros((grid.size, lay.width))
     prepared = []
-    for a, c in frames:
-        typ = np.ascontiguousarray(a.col("type"))
-        q = np.ascontiguousarray(a.col("y")) - a.col("y")[typ == 2].mean()
-        prepared.append((a, c, q, typ))
-    vir = ["vxx", "vxy", "vyy"]  # the virial channels' order (xx, xy, yy)
+    for a, c in frames:  # the frame's origin shift as the profile takes it (mean low-wall line)
+        typ = a.col("type")
+        origin = grid.origin + a.col("y")[typ == 2].mean()
+        prepared.append((a, c, origin))
+    names = ("id", "y", "type", "mass", "radius", "vx", "vy", "omegaz", "vxx", "vxy", "vyy")
+    atom_cols = [frames[0][0].columns.index(n) for n in names]  # virial: channel order
+    contact_cols = [frames[0][1].columns.index(n) for n in ("id1", "id2", "dx", "dy", "fx", "fy")]
+    channels = (lay.sl_grains.start, lay.sl_virial.start, lay.sl_point_c.start, lay.sl_cdf.start)
     best = None
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        for a, c, q, typ in prepared:
-            rows, _ = deposit.contact_rows(a.col("id"), c.col("id1"), c.col("id2"))
-            deposit.scatter_grains_cartesian(
-                out, lay.sl_grains.start, lay.sl_virial.start, grid.origin, grid.spacing, 0.1, q,
-                typ, 1.0, a.col("mass"), a.col("radius"), [a.col("vx"), a.col("vy")],
-                a.col("omegaz"), [a.col(v) for v in vir], 0)
-            deposit.scatter_contacts_cartesian(
-                out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin, grid.spacing, q, rows,
-                [c.col("dx"), c.col("dy")], [c.col("fx"), c.col("fy")], 1, acc.quadrature_dy, 0.1)
+        for a, c, origin in prepared:
+            deposit.deposit_frame_cartesian(out, a.data, atom_cols, c.data, contact_cols,
+                                            channels, origin, grid.spacing, 0.1, 1.0,
+                                            acc.quadrature_dy, (0, 1), True, True)
         dt = (time.perf_counter() - t0) / len(prepared)
         best = dt if best is None else min(best, dt)
     print(f"{LOOPS_LABEL:55s} {n / best / 1e6:7.2f} "

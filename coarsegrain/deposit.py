@@ -6,7 +6,9 @@ tests/test_coarsegrain.py::test_deposit_backends_agree):
 * numba (used when ``import numba`` works): one compiled loop per call that adds straight into
   the frame's block-sum rows, no temporaries; contacts in ONE fused loop (two point deposits
   per contact, all channels at once: the 2-point Gauss-Legendre nodes of a short segment or the
-  two CDF deposits of a long one, chosen without a branch);
+  two CDF deposits of a long one, chosen without a branch); a box-axis profile's frame is ONE
+  call from Python (:func:`deposit_frame_cartesian`: id check, grains, contacts, composed in
+  compiled code from the frame tables and their column indices);
 * numpy (fallback, or ``COARSEGRAIN_NUMPY=1``): a sparse (rows x nodes) CSR with two entries per
   row, transposed, times the (rows x channels) weights (an O(N) scatter-add, no sort).
 
@@ -445,6 +447,58 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         return rows, 0
 
 
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def _nb_frame_cartesian2(out, atoms, ac, contacts, cc, has_contacts, cols, fl, has_spin,
+                             has_vir, gsums, csums):
+        """One 2D frame of a box-axis profile from its tables (rows x columns; ``ac``, ``cc``:
+        the column indices of :func:`deposit_frame_cartesian`): the contact id check, then, if
+        it passes, the grain and virial deposits and the contact deposits (the kernels above,
+        composed here, so a frame is one call from Python). Returns the id check's status."""
+        q = atoms[:, ac[1]]
+        rows = np.empty(0, dtype=np.int64)
+        if has_contacts:
+            rows, status = _nb_contact_rows(atoms[:, ac[0]], contacts[:, cc[0]],
+                                            contacts[:, cc[1]])
+            if status != 0:
+                return status
+        _nb_grains_cartesian(out, cols[0], cols[1], fl[0], fl[1], fl[2], q, atoms[:, ac[2]],
+                             fl[3], atoms[:, ac[3]], atoms[:, ac[4]],
+                             (atoms[:, ac[5]], atoms[:, ac[6]]), atoms[:, ac[7]], has_spin,
+                             (atoms[:, ac[8]], atoms[:, ac[9]], atoms[:, ac[10]]), has_vir,
+                             cols[4], gsums)
+        if has_contacts:
+            _nb_contacts_cartesian2(out, cols[2], cols[3], fl[0], fl[1], q, rows,
+                                    (contacts[:, cc[2]], contacts[:, cc[3]]),
+                                    (contacts[:, cc[4]], contacts[:, cc[5]]), cols[5], fl[4],
+                                    fl[2], csums)
+        return 0
+
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def _nb_frame_cartesian3(out, atoms, ac, contacts, cc, has_contacts, cols, fl, has_spin,
+                             has_vir, gsums, csums):
+        """_nb_frame_cartesian2 for 3D frames."""
+        q = atoms[:, ac[1]]
+        rows = np.empty(0, dtype=np.int64)
+        if has_contacts:
+            rows, status = _nb_contact_rows(atoms[:, ac[0]], contacts[:, cc[0]],
+                                            contacts[:, cc[1]])
+            if status != 0:
+                return status
+        _nb_grains_cartesian(out, cols[0], cols[1], fl[0], fl[1], fl[2], q, atoms[:, ac[2]],
+                             fl[3], atoms[:, ac[3]], atoms[:, ac[4]],
+                             (atoms[:, ac[5]], atoms[:, ac[6]], atoms[:, ac[7]]),
+                             atoms[:, ac[8]], has_spin,
+                             (atoms[:, ac[9]], atoms[:, ac[10]], atoms[:, ac[11]],
+                              atoms[:, ac[12]], atoms[:, ac[13]], atoms[:, ac[14]]), has_vir,
+                             cols[4], gsums)
+        if has_contacts:
+            _nb_contacts_cartesian3(out, cols[2], cols[3], fl[0], fl[1], q, rows,
+                                    (contacts[:, cc[2]], contacts[:, cc[3]], contacts[:, cc[4]]),
+                                    (contacts[:, cc[5]], contacts[:, cc[6]], contacts[:, cc[7]]),
+                                    cols[5], fl[4], fl[2], csums)
+        return 0
+
+
 # ------------------------------------------------------------------------------------- API
 if HAVE_NUMBA:  # pragma: no cover
     @numba.njit(cache=True, nogil=True)
@@ -553,24 +607,6 @@ def _use_numba(backend):
     return backend == "numba"
 
 
-def scatter_contacts_cartesian(out, col_point, col_cdf, origin, spacing, q, rows, d_cols, f_cols,
-                               axis, thresh, scale=1.0):
-    """Numba only: :func:`scatter_contacts` with the Cartesian branch geometry computed in the
-    loop (no (contacts x dim^2) temporaries), q1 = q[rows] (``q``: the atoms' coordinate, a
-    strided column allowed; ``rows``: grain 1's atom row per contact); returns sum_c f_a d_b,
-    (dim^2,)."""
-    dim = len(d_cols)
-    if dim not in (2, 3) or len(f_cols) != dim:
-        raise ValueError(f"contact columns: need 2 or 3 branch and force components, got "
-                         f"{len(d_cols)} and {len(f_cols)}")
-    sums = np.zeros(dim * dim)
-    kernel = _nb_contacts_cartesian2 if dim == 2 else _nb_contacts_cartesian3
-    kernel(out, col_point, col_cdf, float(origin), 1.0 / spacing, _f64_view(q),
-           np.asarray(rows, dtype=np.int64), tuple(_f64_view(c) for c in d_cols),
-           tuple(_f64_view(c) for c in f_cols), int(axis), float(thresh), float(scale), sums)
-    return sums
-
-
 def contact_rows(ids, id1, id2, backend=None):
     """(atom rows of the grains ``id1``, status): status 0 ok, 1 a contact names an id that is
     not in ``ids``, 2 a pair (in either order) is listed twice."""
@@ -627,24 +663,41 @@ def frame_stats(q, typ, radius, v, low_type, high_type, flowing_type) -> FrameSt
                       float(out[6]) if n_flow else None)
 
 
-def scatter_grains_cartesian(out, col_grains, col_virial, origin, spacing, scale, q, typ,
-                             flowing_type, mass, radius, v_cols, spin, virial_cols, flow_axis):
-    """Numba only: the grain and virial deposits of a box-axis profile (no flow power) in one
-    loop (``q``: the coordinate, a strided column allowed; its origin shift goes into
-    ``origin``); ``spin`` / ``virial_cols`` None when absent (virial_cols: the per-atom virial
-    columns in the order of the virial channels, as written, i.e. tensile-positive). Returns
-    [sum m v_flow, sum m v.v, sums of the virial channels...]."""
-    npair = len(v_cols) * (len(v_cols) + 1) // 2
-    has_vir = virial_cols is not None
-    q = _f64_view(q)
-    typ = _f64_view(typ)
-    vir = tuple(_f64_view(c) for c in virial_cols) if has_vir else tuple(typ for _ in range(npair))
-    sums = np.zeros(2 + npair)
-    _nb_grains_cartesian(out, col_grains, col_virial, float(origin), 1.0 / spacing, float(scale),
-                         q, typ, float(flowing_type), _f64_view(mass), _f64_view(radius),
-                         tuple(_f64_view(c) for c in v_cols), typ if spin is None else
-                         _f64_view(spin), spin is not None, vir, has_vir, int(flow_axis), sums)
-    return sums
+def deposit_frame_cartesian(out, atoms, atom_cols, contacts, contact_cols, columns, origin,
+                            spacing, scale, flowing_type, thresh, axes, has_spin, has_vir):
+    """Numba only: one frame of a box-axis profile in one compiled call, from the frame tables
+    (``atoms``, ``contacts``: rows x columns float64, any layout; ``contacts`` None without
+    contacts): the contact id check (:func:`contact_rows`) first, then the grain and virial
+    deposits (``_nb_grains_cartesian``: channels n, m, vol, j_a, K_ab (a <= b), [m r^2,
+    m r^2 omega] of the flowing grains, and the virial channels of all grains, minus the
+    tensile-positive per-atom virial) and the contact deposits (``_nb_contacts_cartesian2/3``:
+    q1 = q[row of id1], q2 = q1 - d_axis, fd_ab = f_a d_b through :func:`scatter_contacts`'
+    two routes); no deposit when the check fails. The coordinate column ``q`` is unshifted: the
+    geometry's shift goes into ``origin``.
+
+    ``atom_cols``: table columns of id, q, type, mass, radius, v_0 .. v_dim-1, spin, then the
+    virial columns in the order of the virial channels (spin / virial: any column when absent);
+    ``contact_cols``: id1, id2, d_0 .., f_0 ..; ``columns``: (grain, virial, contact point,
+    contact CDF) channel offsets; ``axes``: (flow axis, gradient axis). Returns (status of the
+    id check, [sum m v_flow, sum m v.v, virial sums...], sum_c f_a d_b (dim^2,))."""
+    dim = {11: 2, 15: 3}.get(len(atom_cols))  # 6 + dim + dim (dim + 1) / 2 columns
+    if dim is None:
+        raise ValueError(f"atom columns: {len(atom_cols)} indices, not those of a 2D (11) or "
+                         "3D (15) frame")
+    has_contacts = contacts is not None
+    if has_contacts and len(contact_cols) != 2 + 2 * dim:
+        raise ValueError(f"contact columns: {len(contact_cols)} indices for a {dim}D frame")
+    gsums = np.zeros(2 + dim * (dim + 1) // 2)
+    csums = np.zeros(dim * dim)
+    table = _f64_view(atoms)
+    ctable = _f64_view(contacts) if has_contacts else table
+    kernel = _nb_frame_cartesian2 if dim == 2 else _nb_frame_cartesian3
+    status = kernel(out, table, np.asarray(atom_cols, dtype=np.int64), ctable,
+                    np.asarray(contact_cols if has_contacts else (), dtype=np.int64),
+                    has_contacts, np.array([*columns, *axes], dtype=np.int64),
+                    np.array([origin, 1.0 / spacing, scale, flowing_type, thresh]),
+                    bool(has_spin), bool(has_vir), gsums, csums)
+    return status, gsums, csums
 
 
 def group_columns(stored, partial, frames, group, ngroups, block_frames, npt, grad):

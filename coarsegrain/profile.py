@@ -40,11 +40,10 @@ from .bands import BandTiles, band_csr, band_offsets
 from .cartesian import Cartesian
 from .deposit import (
     contact_rows,
+    deposit_frame_cartesian,
     frame_stats,
     scatter,
     scatter_contacts,
-    scatter_contacts_cartesian,
-    scatter_grains_cartesian,
 )
 from .geometry import ProfileGeometry
 from .kernels import Kernel
@@ -225,6 +224,7 @@ class ProfileAccumulator:
         self.rho_s = None
         self._band_cache: dict = {}
         self._columns_cache = None
+        self._table_columns_cache = None
 
     # window means of the per-frame geometry (None without frames that have them)
     @property
@@ -294,33 +294,24 @@ class ProfileAccumulator:
             raise DumpError(f"{atoms.source}: frame step {atoms.step}: no flowing grains "
                             f"(type {g.flowing_type})")
         # contacts are checked before anything is deposited: a bad frame leaves no partial sums
-        rows1 = checked_contact_rows(atoms, contacts) if contacts is not None else None
-        out = self.sums.target((grid.size, lay.width))  # this frame's block sums
         totals = [hi - lo if lo is not None and hi is not None else 0.0]
-        if fused:
-            totals += self._grains_fused(atoms, out, fr, q, origin, has_virial, has_spin,
-                                         spin_col, contacts is None)
+        if fused:  # the id check and all deposits in one compiled call
+            totals += self._frame_fused(atoms, contacts, fr.scale, origin, has_virial, has_spin,
+                                        spin_col)
         else:
+            rows1 = checked_contact_rows(atoms, contacts) if contacts is not None else None
+            out = self.sums.target((grid.size, lay.width))  # this frame's block sums
             iflow = np.flatnonzero(typ == g.flowing_type)
             totals += self._grains(atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
                                    contacts is None)
-        scale = fr.scale
-        if rows1 is not None:
-            dcols = [contacts.col("d" + a) for a in "xyz"[:dim]]
-            fcols = [contacts.col("f" + a) for a in "xyz"[:dim]]
-            if fused:
-                # branch geometry, f_a d_b and both deposit routes in one compiled loop
-                fd_sum = scatter_contacts_cartesian(
-                    out, lay.sl_point_c.start, lay.sl_cdf.start, origin, grid.spacing, q, rows1,
-                    dcols, fcols, co.gradient_axis, self.quadrature_dy, scale)
-            else:
-                q1, q2, qa, qb, fd = fr.contacts(q[rows1], rows1, np.stack(dcols, axis=1),
-                                                 np.stack(fcols, axis=1))
+            if rows1 is not None:
+                dcols = np.stack([contacts.col("d" + a) for a in "xyz"[:dim]], axis=1)
+                fcols = np.stack([contacts.col("f" + a) for a in "xyz"[:dim]], axis=1)
+                q1, q2, qa, qb, fd = fr.contacts(q[rows1], rows1, dcols, fcols)
                 fd = fd.reshape(len(rows1), dim * dim)
                 scatter_contacts(out, lay.sl_point_c.start, lay.sl_cdf.start, grid.origin,
-                                 grid.spacing, q1, q2, qa, qb, fd, self.quadrature_dy, scale)
-                fd_sum = np.ones(len(fd)) @ fd
-            totals += list(fd_sum)
+                                 grid.spacing, q1, q2, qa, qb, fd, self.quadrature_dy, fr.scale)
+                totals += list(np.ones(len(fd)) @ fd)
         self.sums.commit()
         self.series.append(totals)
         if lo is not None and hi is not None:
@@ -341,29 +332,54 @@ class ProfileAccumulator:
             self.grain_d = float(2 * r.mean())
             self.rho_s = float(m.sum() / vol.sum())
 
-    def _grains_fused(self, atoms, out, fr, q, origin, has_virial, has_spin, spin_col,
-                      want_virial_totals):
-        """Grain and virial deposits of a Cartesian frame in one compiled loop (see
-        :meth:`_grains`, the reference route), ``q`` unshifted and the shift in ``origin``;
-        returns the per-frame totals."""
-        dim, lay, grid = self.dim, self.layout, self.grid
-        radius, mass, typ = atoms.col("radius"), atoms.col("mass"), atoms.col("type")
+    def _frame_fused(self, atoms, contacts, scale, origin, has_virial, has_spin, spin_col):
+        """A Cartesian frame's contact id check, grain, virial and contact deposits in one
+        compiled call (:func:`.deposit.deposit_frame_cartesian`; the reference routes are
+        :meth:`_grains` and :func:`.deposit.scatter_contacts`), the atom coordinate unshifted
+        and the shift in ``origin``; returns the per-frame totals."""
+        lay, grid, co = self.layout, self.grid, self.coords
         if self.grain_d is None:
-            iflow = np.flatnonzero(typ == self.geo.flowing_type)
-            self._first_grains(radius[iflow], mass[iflow])
-        vir = None
-        if has_virial:
-            names = dict(zip(_virial_pairs(), VIRIAL_COLUMNS, strict=True))
-            vir = [atoms.col(names[p]) for p in _sym_pairs(dim)]
-        sums = scatter_grains_cartesian(
-            out, lay.sl_grains.start, lay.sl_virial.start, origin, grid.spacing, fr.scale,
-            q, typ, self.geo.flowing_type, mass, radius,
-            [atoms.col("v" + "xyz"[a]) for a in range(dim)],
-            atoms.col(spin_col) if has_spin else None, vir, self.coords.flow_axis)
-        totals = [float(sums[0]), float(sums[1])]
-        if has_virial and want_virial_totals:
-            totals += [float(x) for x in sums[2:]]
-        return totals
+            iflow = np.flatnonzero(atoms.col("type") == self.geo.flowing_type)
+            self._first_grains(atoms.col("radius")[iflow], atoms.col("mass")[iflow])
+        if contacts is not None:
+            contacts.require(CONTACT_COLUMNS_REQUIRED)
+        atom_cols, contact_cols = self._table_columns(atoms, contacts, has_virial, has_spin,
+                                                      spin_col)
+        status, grain_sums, contact_sums = deposit_frame_cartesian(
+            self.sums.target((grid.size, lay.width)), atoms.data, atom_cols,
+            None if contacts is None else contacts.data, contact_cols,
+            (lay.sl_grains.start, lay.sl_virial.start, lay.sl_point_c.start, lay.sl_cdf.start),
+            origin, grid.spacing, scale, self.geo.flowing_type, self.quadrature_dy,
+            (co.flow_axis, co.gradient_axis), has_spin, has_virial)
+        if status:
+            raise contact_error(atoms, contacts, status)
+        totals = [float(grain_sums[0]), float(grain_sums[1])]
+        if contacts is not None:
+            return totals + list(contact_sums)
+        return totals + ([float(x) for x in grain_sums[2:]] if has_virial else [])
+
+    def _table_columns(self, atoms, contacts, has_virial, has_spin, spin_col):
+        """(atom, contact) table column indices in the order of
+        :func:`.deposit.deposit_frame_cartesian`, kept while the frames' columns stay the same
+        (a binary file's frames share one list)."""
+        key = (atoms.columns, None if contacts is None else contacts.columns)
+        cached = self._table_columns_cache
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        dim, co = self.dim, self.coords
+        at = atoms.columns.index
+        type_col = at("type")  # stands for absent spin / virial columns (not read then)
+        names = dict(zip(_virial_pairs(), VIRIAL_COLUMNS, strict=True))
+        atom_cols = [at("id"), at("xyz"[co.gradient_axis]), type_col, at("mass"), at("radius"),
+                     *(at("v" + "xyz"[a]) for a in range(dim)),
+                     at(spin_col) if has_spin else type_col,
+                     *(at(names[p]) if has_virial else type_col for p in _sym_pairs(dim))]
+        contact_cols = [] if contacts is None else [
+            contacts.columns.index(n) for n in ("id1", "id2", *("d" + a for a in "xyz"[:dim]),
+                                                *("f" + a for a in "xyz"[:dim]))]
+        self._table_columns_cache = ((list(key[0]), None if key[1] is None else list(key[1])),
+                                     (atom_cols, contact_cols))
+        return atom_cols, contact_cols
 
     def _grains(self, atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
                 want_virial_totals):
@@ -615,13 +631,18 @@ def checked_contact_rows(atoms: Frame, contacts: Frame) -> np.ndarray:
     ids, no duplicate pairs); shared by the profiles and the 2D grids."""
     contacts.require(CONTACT_COLUMNS_REQUIRED)
     rows1, status = contact_rows(atoms.col("id"), contacts.col("id1"), contacts.col("id2"))
-    if status == 1:
-        raise DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
-                        f"id that is not in {atoms.source}")
-    if status == 2:
-        raise DumpError(f"{contacts.source}: frame step {contacts.step}: a contact pair is "
-                        "listed twice (newton_pair off?); each pair must appear once")
+    if status:
+        raise contact_error(atoms, contacts, status)
     return rows1
+
+
+def contact_error(atoms: Frame, contacts: Frame, status: int) -> DumpError:
+    """The error of a failed contact id check (:func:`.deposit.contact_rows` status 1 or 2)."""
+    if status == 1:
+        return DumpError(f"{contacts.source}: frame step {contacts.step}: contact with an atom "
+                         f"id that is not in {atoms.source}")
+    return DumpError(f"{contacts.source}: frame step {contacts.step}: a contact pair is "
+                     "listed twice (newton_pair off?); each pair must appear once")
 
 
 def _virial_pairs():

@@ -190,8 +190,10 @@ def test_bad_contact_frames_raise_before_any_deposit():
         acc.add(atoms_frame(y), contacts_frame([1, 2], [2, 1], d, f))
     with pytest.raises(DumpError, match="not in"):
         acc.add(atoms_frame(y), contacts_frame([1, 9], [2, 1], d, f))
-    assert acc.sums.frames == 0 and (acc.sums._slab is None or not (
-        acc.sums._slab.any() or acc.sums._work.any()))
+    # nothing counted, and the current block's running sum (where a frame's deposits go; the
+    # other slab rows are not zeroed before their first frame) holds no deposit
+    assert acc.sums.frames == 0
+    assert acc.sums._slab is None or not acc.sums._slab[acc.sums._nblocks].any()
 
 
 def _held(obj, seen=None) -> dict[str, int]:
