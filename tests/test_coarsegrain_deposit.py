@@ -11,6 +11,7 @@ from coarsegrain.averaging import BlockSums, choose_block_length
 from coarsegrain.geometry import profile_geometry
 from coarsegrain.kernels import make_kernel
 from coarsegrain.profile import ProfileAccumulator, SubGrid
+from coarsegrain.readers import Frame
 from coarsegrain.streams import FrameBlocks, FrameSeries
 from tests.test_coarsegrain import atoms_frame, contacts_frame
 
@@ -194,6 +195,51 @@ def test_bad_contact_frames_raise_before_any_deposit():
     # other slab rows are not zeroed before their first frame) holds no deposit
     assert acc.sums.frames == 0
     assert acc.sums._slab is None or not acc.sums._slab[acc.sums._nblocks].any()
+
+
+def _reordered(frame, rng):
+    """The frame with its columns in another order, an extra column, and a column-major table
+    (as the text reader gives): the same values under the same names."""
+    order = rng.permutation(len(frame.columns))
+    data = np.column_stack([frame.data[:, order], rng.normal(size=len(frame))])
+    return Frame(frame.step, frame.kind, frame.box, frame.boundary,
+                 [frame.columns[i] for i in order] + ["extra"], np.asfortranarray(data),
+                 frame.source)
+
+
+def test_frames_are_read_by_column_name_whatever_their_layout():
+    """The compiled frame call reads the tables by column index: permuted columns, an extra
+    column and a column-major table give bit-identical fields; a contact frame with no
+    contacts adds no contact stress and leaves the rest as it was."""
+    rng = np.random.default_rng(11)
+    n = 400
+    y = rng.uniform(1, 19, n)
+    vx, vy = 0.1 * y + rng.normal(0, 0.05, n), rng.normal(0, 0.05, n)
+    i1 = np.arange(1, n + 1)
+    i2 = i1 % n + 1
+    frames = [(atoms_frame(y + 0.01 * k, vx=vx, vy=vy, step=k),
+               contacts_frame(i1, i2, rng.normal(0, 0.5, (n, 2)), rng.normal(0, 1, (n, 2)),
+                              step=k)) for k in range(6)]
+    bins = np.linspace(2, 18, 33)
+    kern = make_kernel("gaussian", 1.0)
+
+    def fields(pairs):
+        acc = ProfileAccumulator(profile_geometry("plane_shear"), kern, 2, grid_lo=0,
+                                 grid_hi=20)
+        for a, c in pairs:
+            acc.add(a, c)
+        return acc.fields(bins)[0]
+
+    ref = fields(frames)
+    other = fields([(_reordered(a, rng), _reordered(c, rng)) for a, c in frames])
+    for key in ref:
+        assert np.array_equal(ref[key], other[key], equal_nan=True), key
+    assert np.abs(ref["sxy_contact"]).max() > 0.02  # contacts were deposited (0.08 here)
+    none = fields([(a, contacts_frame([], [], np.zeros((0, 2)), np.zeros((0, 2)), step=c.step))
+                   for a, c in frames])
+    assert not np.any(none["sxy_contact"]) and not np.any(none["syy_contact"])
+    for key in ("phi", "v", "syy_kinetic", "sxy_kinetic"):
+        assert np.array_equal(none[key], ref[key]), key
 
 
 def _held(obj, seen=None) -> dict[str, int]:
