@@ -2,7 +2,8 @@
 
 The fraction read counts the run's atom dumps file by file and, within a file, by its bytes
 (``Frame.read_fraction``), so it is right both for one file of many frames and for many files of
-one frame each (the DEM runner's). A line is written about every 5 % and at the end.
+one frame each (the DEM runner's). A line is written about every 5 % and at the end: on a
+terminal each one over the last (carriage return), elsewhere (a log file) one per line.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ class ReadProgress:
         self.stream = sys.stderr if stream is None else stream
         self.shown = -STEP_PERCENT  # the last percentage written
         self.open = False  # a line written without its newline yet
+        isatty = getattr(self.stream, "isatty", None)
+        self.overwrite = bool(isatty and isatty())  # a terminal: each line over the last
 
     def fraction(self, frame: Frame) -> float | None:
         """Of the run's atom dumps read once ``frame`` was (None: not known)."""
@@ -42,12 +45,12 @@ class ReadProgress:
         frac = self.fraction(frame)
         if frac is None:
             if done % 100 == 0:
-                self._write(f"coarsegrain: {done} frames")
+                self._write(f"coarsegrain: {_frames(done)}")
             return
         percent = int(100 * frac)
         if percent >= self.shown + STEP_PERCENT or (percent == 100 and self.shown < 100):
             self.shown = percent
-            self._write(f"coarsegrain: {done} frames, {percent}% read")
+            self._write(f"coarsegrain: {_frames(done)}, {percent}% read")
 
     def track(self, frames: Iterable[tuple]) -> Iterator[tuple]:
         """The (atoms, contacts) pairs of ``frames``, the progress shown as they pass; however
@@ -69,6 +72,13 @@ class ReadProgress:
             self.open = False
 
     def _write(self, text: str) -> None:
-        self.stream.write("\r" + text)
+        if self.overwrite:
+            self.stream.write("\r" + text)
+            self.open = True
+        else:
+            self.stream.write(text + "\n")
         self.stream.flush()
-        self.open = True
+
+
+def _frames(n: int) -> str:
+    return f"{n} frame" if n == 1 else f"{n} frames"

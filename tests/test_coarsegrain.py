@@ -551,7 +551,7 @@ def _progress_lines(err):
     """(frames, percent) of each progress line written to stderr."""
     import re
     assert err.endswith("\n")  # the last progress line is ended
-    return [(int(m[1]), int(m[2])) for m in re.finditer(r"\r?coarsegrain: (\d+) frames, "
+    return [(int(m[1]), int(m[2])) for m in re.finditer(r"\r?coarsegrain: (\d+) frames?, "
                                                           r"(\d+)% read", err)]
 
 
@@ -583,6 +583,32 @@ def test_progress_counts_the_files_and_the_bytes_read(tmp_path, capsys):
     assert len(lines) == 20  # frames of 5 % each
     coarse_grain([run], case, bins=10, show_progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_progress_overwrites_on_a_terminal_and_writes_lines_to_a_log():
+    import io
+
+    from coarsegrain.progress import ReadProgress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    files = [Path(f"atoms.{k}.bin") for k in range(20)]
+    frames = [Frame(k, "atoms", np.zeros((3, 2)), "pp pp pp", [], np.empty((0, 0)), str(p), 1.0)
+              for k, p in enumerate(files)]
+    outputs = {}
+    for name, stream in (("log", io.StringIO()), ("terminal", Terminal())):
+        for _ in ReadProgress(files, stream=stream).track((f, None) for f in frames):
+            pass
+        outputs[name] = stream.getvalue()
+    log = outputs["log"].splitlines()
+    assert "\r" not in outputs["log"] and len(log) == 20
+    assert log[0] == "coarsegrain: 1 frame, 5% read"
+    assert log[-1] == "coarsegrain: 20 frames, 100% read"
+    term = outputs["terminal"]
+    assert term.count("\r") == 20 and term.count("\n") == 1 and term.endswith("100% read\n")
+    assert _progress_lines(term) == _progress_lines(outputs["log"])
 
 
 def test_cli_writes_contract_table_and_json(tmp_path, capsys):
