@@ -447,6 +447,14 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         return rows, 0
 
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _nb_frame_rows(atoms, ac, contacts, cc, has_contacts):
+        """(atom rows of each contact's grain 1, id check status) from a frame's tables (column
+        indices as :func:`deposit_frame_cartesian`'s); without contacts: none, status 0."""
+        if has_contacts:
+            return _nb_contact_rows(atoms[:, ac[0]], contacts[:, cc[0]], contacts[:, cc[1]])
+        return np.empty(0, dtype=np.int64), 0
+
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _nb_frame_cartesian2(out, atoms, ac, contacts, cc, has_contacts, cols, fl, has_spin,
                              has_vir, gsums, csums):
@@ -454,13 +462,10 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
         the column indices of :func:`deposit_frame_cartesian`): the contact id check, then, if
         it passes, the grain and virial deposits and the contact deposits (the kernels above,
         composed here, so a frame is one call from Python). Returns the id check's status."""
+        rows, status = _nb_frame_rows(atoms, ac, contacts, cc, has_contacts)
+        if status != 0:
+            return status
         q = atoms[:, ac[1]]
-        rows = np.empty(0, dtype=np.int64)
-        if has_contacts:
-            rows, status = _nb_contact_rows(atoms[:, ac[0]], contacts[:, cc[0]],
-                                            contacts[:, cc[1]])
-            if status != 0:
-                return status
         _nb_grains_cartesian(out, cols[0], cols[1], fl[0], fl[1], fl[2], q, atoms[:, ac[2]],
                              fl[3], atoms[:, ac[3]], atoms[:, ac[4]],
                              (atoms[:, ac[5]], atoms[:, ac[6]]), atoms[:, ac[7]], has_spin,
@@ -477,13 +482,10 @@ if HAVE_NUMBA:  # pragma: no cover - compiled code is not traced by coverage
     def _nb_frame_cartesian3(out, atoms, ac, contacts, cc, has_contacts, cols, fl, has_spin,
                              has_vir, gsums, csums):
         """_nb_frame_cartesian2 for 3D frames."""
+        rows, status = _nb_frame_rows(atoms, ac, contacts, cc, has_contacts)
+        if status != 0:
+            return status
         q = atoms[:, ac[1]]
-        rows = np.empty(0, dtype=np.int64)
-        if has_contacts:
-            rows, status = _nb_contact_rows(atoms[:, ac[0]], contacts[:, cc[0]],
-                                            contacts[:, cc[1]])
-            if status != 0:
-                return status
         _nb_grains_cartesian(out, cols[0], cols[1], fl[0], fl[1], fl[2], q, atoms[:, ac[2]],
                              fl[3], atoms[:, ac[3]], atoms[:, ac[4]],
                              (atoms[:, ac[5]], atoms[:, ac[6]], atoms[:, ac[7]]),
