@@ -8,14 +8,15 @@ every row (but the MDAnalysis ones) is then timed for it too, interleaved with t
 (same run), each version with its own readers, geometry and kernel objects (the fused compiled
 routes check the coordinate classes by identity; a reader's frame layout is part of its version).
 ``--only``: time only the rows whose label contains SUBSTRING (e.g. ``--only "coarse-grain only"``;
-the MDAnalysis comparison is skipped unless it matches). The width-scan rows (``--only "width
-scan"``) time the current package only: a scan of w = 0.5, 1, 2 in one pass vs a pass per width;
-so does ``deposit loops alone``: only the three compiled loops of each frame (the floor of the
-per-frame work), on frames in memory, and the ``read-ahead thread`` rows: the pipeline's
-reading (``readers.run_frames``: a second thread reads the next frames while the compiled loops
-run). The ``from storage`` rows read files whose pages were evicted from the page cache before
-each pass (``posix_fadvise`` DONTNEED). One BLAS thread: the goal is per core (all other rows
-use one thread).
+the MDAnalysis comparison is skipped unless it matches). These rows time the current package
+only: the width scan (``--only "width scan"``: w = 0.5, 1, 2 in one pass vs a pass per width);
+``paired ratios`` (the goal's (read + cg) / read within rounds of back-to-back passes, median
+and quartiles over the rounds, and where a pass spends its time); ``deposit loops alone`` (only
+the three compiled loops of each frame, the floor of the per-frame work, on frames in memory);
+and the ``read-ahead thread`` rows (the pipeline's reading, ``readers.run_frames``: a second
+thread reads the next frames while the compiled loops run). The ``from storage`` rows read
+files whose pages were evicted from the page cache before each pass (``posix_fadvise``
+DONTNEED). One BLAS thread: the goal is per core (all other rows use one thread).
 
 Writes synthetic 2D plane-shear dumps (flowing grains between two wall rows, plus a contact dump of
 ~2 contacts per grain) into a temporary directory, then times one pass of each.
@@ -219,6 +220,8 @@ def main():
                       all_binary_frames, True, before_pass=lambda: evict(all_binary))
         t_sbra = rate(READ_AHEAD_LABEL + ", from storage", ahead, True, current_only=True,
                       before_pass=lambda: evict(all_binary))
+        if args.only is None or args.only in PAIRED_LABEL:
+            paired_ratios(args, n, h, [d / "atoms.bin"], bin_contacts)
         if args.only is None or args.only in SCAN_LABEL:
             width_scan(args, n, h, lambda: readers.iter_run_frames([d / "atoms.bin"],
                                                                    bin_contacts))
@@ -289,8 +292,66 @@ def evict(paths):
 
 READ_AHEAD_LABEL = "read + coarse-grain binary (+ binary contacts), read-ahead thread"
 LOOPS_LABEL = "deposit loops alone (compiled, in memory, + contacts)"
+PAIRED_LABEL = "paired ratios (all binary)"
 SCAN_WIDTHS = (0.5, 1.0, 2.0)
 SCAN_LABEL = f"width scan w = {', '.join(f'{w:g}' for w in SCAN_WIDTHS)} (all binary)"
+
+
+def paired_ratios(args, n, h, atom_files, contact_files):
+    """(read + cg) / read for both frames binary, from the page cache and from storage, with
+    and without the reading thread, as ratios within each round: a round times, back to back,
+    a read and the coarse-graining passes that it divides (current package), so a drift of the
+    machine's speed between rows cancels. Prints the median and the quartiles of the per-round
+    ratios over ``max(--repeat, 9)`` rounds, the median times, and where a coarse-graining
+    pass spends them: waiting for the next frame, in ``add`` and in the end-of-window
+    ``fields`` (with the reading thread, a wait means the reading is the slower of the two)."""
+    bins = np.linspace(0.25, h - 0.25, int(h / 0.25))
+    geo, kern = profile_geometry("plane_shear"), make_kernel("gaussian", 1.0)
+    files = [*atom_files, *contact_files]
+    clock = time.perf_counter
+
+    def one(cg, ahead, cold):  # seconds per frame: (pass, waiting for frames, add, fields)
+        if cold:
+            evict(files)
+        acc = ProfileAccumulator(geo, kern, 2, grid_lo=0, grid_hi=h) if cg else None
+        frames = (readers.run_frames if ahead else readers.iter_run_frames)(atom_files,
+                                                                           contact_files)
+        t0 = clock()
+        count, wait, add, t = 0, 0.0, 0.0, t0
+        for a, c in frames:
+            t1 = clock()
+            wait += t1 - t
+            if cg:
+                acc.add(a, c)
+            count += 1
+            t = clock()
+            add += t - t1
+        t1 = clock()
+        if cg:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                acc.fields(bins)
+        t = clock()
+        return np.array([t - t0, wait, add, t - t1]) / count
+
+    cases = {"page cache": False, "from storage": True}
+    kinds = {"one thread": False, "reading thread": True}
+    times = {(where, kind): [] for where in cases for kind in ("read", *kinds)}
+    for _ in range(max(args.repeat, 9)):
+        for where, cold in cases.items():
+            times[where, "read"].append(one(False, False, cold))
+            for kind, ahead in kinds.items():
+                times[where, kind].append(one(True, ahead, cold))
+    for where in cases:
+        read = np.array(times[where, "read"])[:, 0]
+        print(f"{PAIRED_LABEL}, {where}: read {np.median(read) * 1e3:.2f} ms/frame")
+        for kind in kinds:
+            t = np.array(times[where, kind])
+            q1, q2, q3 = np.percentile(t[:, 0] / read, [25, 50, 75])
+            m = np.median(t, axis=0) * 1e3
+            print(f"  read + cg, {kind}: {m[0]:.2f} ms/frame (waiting for frames {m[1]:.2f}, "
+                  f"add {m[2]:.2f}, fields {m[3]:.2f}); (read + cg) / read {q2:.2f} "
+                  f"(quartiles {q1:.2f}-{q3:.2f})")
 
 
 def deposit_loops(args, n, h, frames):
