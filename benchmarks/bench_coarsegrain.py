@@ -156,9 +156,7 @@ def main():
                             acc.add(a, c)
                         count += 1
                     if cg:
-                        with warnings.catch_warnings():
-                            warnings.simplefilter("ignore")
-                            acc.fields(np.linspace(0.25, h - 0.25, int(h / 0.25)))
+                        window_fields(acc, h)
                     dt = (time.perf_counter() - t0) / count
                     best[tag] = min(best.get(tag, dt), dt)
             for tag, dt in best.items():
@@ -290,6 +288,15 @@ def evict(paths):
             os.close(fd)
 
 
+def window_fields(acc, h, kernel=None):
+    """The end-of-window fields of ``acc`` as every row computes them: bins 0.25 apart across
+    the gap H = ``h``, the short window's warning (few blocks) silenced."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bins = np.linspace(0.25, h - 0.25, int(h / 0.25))
+        return acc.fields(bins) if kernel is None else acc.fields(bins, kernel)
+
+
 READ_AHEAD_LABEL = "read + coarse-grain binary (+ binary contacts), read-ahead thread"
 LOOPS_LABEL = "deposit loops alone (compiled, in memory, + contacts)"
 PAIRED_LABEL = "paired ratios (all binary)"
@@ -305,7 +312,6 @@ def paired_ratios(args, n, h, atom_files, contact_files):
     ratios over ``max(--repeat, 9)`` rounds, the median times, and where a coarse-graining
     pass spends them: waiting for the next frame, in ``add`` and in the end-of-window
     ``fields`` (with the reading thread, a wait means the reading is the slower of the two)."""
-    bins = np.linspace(0.25, h - 0.25, int(h / 0.25))
     geo, kern = profile_geometry("plane_shear"), make_kernel("gaussian", 1.0)
     files = [*atom_files, *contact_files]
     clock = time.perf_counter
@@ -328,9 +334,7 @@ def paired_ratios(args, n, h, atom_files, contact_files):
             add += t - t1
         t1 = clock()
         if cg:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                acc.fields(bins)
+            window_fields(acc, h)
         t = clock()
         return np.array([t - t0, wait, add, t - t1]) / count
 
@@ -394,7 +398,6 @@ def width_scan(args, n, h, frames_iter, widths=SCAN_WIDTHS):
     the frames (shared deposits, as ``scan-width``) vs a pass per width (read + coarse-grain
     each time), best of ``--repeat``, interleaved."""
     geo = profile_geometry("plane_shear")
-    bins = np.linspace(0.25, h - 0.25, int(h / 0.25))
     best = {}
 
     def one_pass(kernels):
@@ -403,10 +406,8 @@ def width_scan(args, n, h, frames_iter, widths=SCAN_WIDTHS):
         for a, c in frames_iter():
             acc.add(a, c)
             count += 1
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for k in kernels:
-                acc.fields(bins, k)
+        for k in kernels:
+            window_fields(acc, h, k)
         return count
 
     for _ in range(args.repeat):

@@ -377,9 +377,10 @@ class ProfileAccumulator:
         contact_cols = [] if contacts is None else [
             contacts.columns.index(n) for n in ("id1", "id2", *("d" + a for a in "xyz"[:dim]),
                                                 *("f" + a for a in "xyz"[:dim]))]
+        cols = (np.array(atom_cols, dtype=np.int64), np.array(contact_cols, dtype=np.int64))
         self._table_columns_cache = ((list(key[0]), None if key[1] is None else list(key[1])),
-                                     (atom_cols, contact_cols))
-        return atom_cols, contact_cols
+                                     cols)  # (index arrays: no conversion per frame)
+        return cols
 
     def _grains(self, atoms, out, fr, q, iflow, has_virial, has_spin, spin_col,
                 want_virial_totals):
