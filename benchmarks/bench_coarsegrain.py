@@ -12,7 +12,8 @@ the MDAnalysis comparison is skipped unless it matches). These rows time the cur
 only: the width scan (``--only "width scan"``: w = 0.5, 1, 2 in one pass vs a pass per width);
 ``paired ratios`` (the goal's (read + cg) / read within rounds of back-to-back passes, median
 and quartiles over the rounds, and where a pass spends its time); ``deposit loops alone`` (only
-the three compiled loops of each frame, the floor of the per-frame work, on frames in memory);
+the three compiled loops of each frame, the floor of the per-frame work, on frames in memory,
+and the same loops on two threads taking alternate frames: how far a second core takes them);
 and the ``read-ahead thread`` rows (the pipeline's reading, ``readers.run_frames``: a second
 thread reads the next frames while the compiled loops run). The ``from storage`` rows read
 files whose pages were evicted from the page cache before each pass (``posix_fadvise``
@@ -36,6 +37,7 @@ import importlib  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -379,17 +381,38 @@ def deposit_loops(args, n, h, frames):
     atom_cols = [frames[0][0].columns.index(n) for n in names]  # virial: channel order
     contact_cols = [frames[0][1].columns.index(n) for n in ("id1", "id2", "dx", "dy", "fx", "fy")]
     channels = (lay.sl_grains.start, lay.sl_virial.start, lay.sl_point_c.start, lay.sl_cdf.start)
-    best = None
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        for a, c, origin in prepared:
-            deposit.deposit_frame_cartesian(out, a.data, atom_cols, c.data, contact_cols,
+
+    def loops(frames, into):
+        for a, c, origin in frames:
+            deposit.deposit_frame_cartesian(into, a.data, atom_cols, c.data, contact_cols,
                                             channels, origin, grid.spacing, 0.1, 1.0,
                                             acc.quadrature_dy, (0, 1), True, True)
-        dt = (time.perf_counter() - t0) / len(prepared)
+
+    outs = [np.zeros_like(out), np.zeros_like(out)]
+
+    def two_threads():  # alternate frames, each thread its own rows (the loops are nogil)
+        threads = [threading.Thread(target=loops, args=(prepared[i::2], outs[i]))
+                   for i in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+
+    best, speedups = None, []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        loops(prepared, out)
+        t1 = time.perf_counter()
+        two_threads()
+        t2 = time.perf_counter()
+        dt = (t1 - t0) / len(prepared)
         best = dt if best is None else min(best, dt)
+        speedups.append((t1 - t0) / (t2 - t1))
     print(f"{LOOPS_LABEL:55s} {n / best / 1e6:7.2f} "
           f"M particle-frames/s ({best * 1e3:6.2f} ms/frame)")
+    q1, q2, q3 = np.percentile(speedups, [25, 50, 75])
+    print(f"  the same loops on two threads (alternate frames): {q2:.2f}x one thread "
+          f"(quartiles {q1:.2f}-{q3:.2f}, per pass; {os.cpu_count()} CPUs)")
     return best
 
 
