@@ -144,6 +144,19 @@ def apply_dem_geometry(case: dict, fields_path: str | Path, drive: str = "wall")
     return validate_case(case, str(meta_path))
 
 
+def dem_solver_case(case: dict, fields_path: str | Path, calibration: dict | None = None,
+                    drive: str = "wall", source: str = "calibration") -> dict:
+    """The case that ``continuum solve [--calibration] --dem-fields FIELDS`` runs: the case
+    with the calibration's law and A (:func:`apply_calibration`, ``calibration`` None: the
+    case's), then as the DEM run measured it (:func:`apply_dem_geometry`: gap, drive and, for
+    the geometries with gravity unless the case gives one, ``geometry_measured.phi``). The
+    inverse fit of A builds its cases through this function too
+    (continuum.field_profiles.solver_case), so both stages solve the same problem."""
+    if calibration is not None:
+        case = apply_calibration(case, calibration, source)
+    return apply_dem_geometry(case, fields_path, drive)
+
+
 def near_wall_drive(geometry: str, measured: dict, meta_path: Path) -> float:
     """Wall drive of ``--drive near_wall``: the DEM flow's velocity difference across the gap."""
     low = _measured(measured, "v_near_low", meta_path, "--drive near_wall")
@@ -176,13 +189,13 @@ def run_solve(args: argparse.Namespace) -> int:
     from continuum.steady import solve
 
     case = load_case(args.case)
-    if args.calibration:
-        case = apply_calibration(case, _read_json(args.calibration, "calibration"),
-                                 args.calibration)
     if args.drive != "wall" and not args.dem_fields:
         raise CaseError(f"--drive {args.drive}: needs --dem-fields (the measured drive)")
+    calibration = _read_json(args.calibration, "calibration") if args.calibration else None
     if args.dem_fields:
-        case = apply_dem_geometry(case, args.dem_fields, args.drive)
+        case = dem_solver_case(case, args.dem_fields, calibration, args.drive, args.calibration)
+    elif calibration is not None:
+        case = apply_calibration(case, calibration, args.calibration)
     profile = solve(case, model=args.model, nodes=args.nodes)
     if args.calibration:
         profile.meta["model"]["calibration"] = str(args.calibration)

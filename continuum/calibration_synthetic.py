@@ -18,7 +18,9 @@ so that neighbouring bins are correlated as exp(-(x_k - x_l)^2 / (4 w^2)) like c
 sampling noise. Each field f gets f_err * n_f(x) with independent noise n_f per field; the error
 columns hold these standard deviations: ``rel * |f|`` plus, for the shear rate, an absolute floor
 ``rate_floor * max(gamma_dot)`` (added in quadrature: the rate of a creeping zone is noisy in
-absolute terms, as in the DEM); g_err and I_err follow by propagation.
+absolute terms, as in the DEM); g_err and I_err follow by propagation. The JSON declares this
+(``coarse_graining.noise_model: independent_fields``, continuum.noise_correlation): unlike
+coarsegrain's tables, whose shear rate is the derivative of v and shares its noise.
 """
 
 from __future__ import annotations
@@ -112,7 +114,7 @@ def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
     meta = {"case": dem_case,
             "coarse_graining": {"kernel": "gaussian", "width": width, "bins": nbins,
                                 "coordinate": coord, "span": [lo, hi], "grain_diameter": d,
-                                "rho_s": rho_s},
+                                "rho_s": rho_s, "noise_model": "independent_fields"},
             "geometry_measured": _measured(case, lo, hi),
             "synthetic": {"material": material, "noise": noise.__dict__,
                           "solver_wall_mu": profile.solver.get("wall_mu")},
@@ -121,12 +123,16 @@ def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
 
 
 def _measured(case: dict, lo: float, hi: float) -> dict:
-    """What the coarse graining writes: the gap and the moving wall's speed."""
+    """What the coarse graining writes: the gap, the moving wall's speed and (the geometries
+    with gravity) the packing whose weight loads the flow, here the case's phi."""
     loading = case["loading"]
     speed = loading.get("wall_velocity")
     if case["geometry"] == "annular_shear" and "wall_omega" in loading:
         speed = 0.0  # the coarse graining measures the outer (type 3) wall's speed here
-    return {"H": hi - lo, "wall_velocity": speed}
+    out = {"H": hi - lo, "wall_velocity": speed}
+    if "gravity" in loading and "phi" in case["material"]:
+        out["phi"] = float(case["material"]["phi"])
+    return out
 
 
 def write_synthetic(case: dict, folder: str | Path, width: float,

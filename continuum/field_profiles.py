@@ -50,6 +50,10 @@ class FieldProfile:
     polar: bool
     steady: bool | None
     measured: dict = field(default_factory=dict)
+    kernel: str = "gaussian"  # coarse_graining.kernel (continuum.noise_correlation)
+    # how the shear rate's noise relates to v's: coarse_graining.noise_model, default
+    # kernel_derivative (coarsegrain's gamma_dot = |dv/dq|; continuum.noise_correlation)
+    noise_model: str = "kernel_derivative"
 
     @property
     def name(self) -> str:
@@ -163,41 +167,49 @@ def read_field_profile(path: str | Path) -> FieldProfile:
         errors.setdefault(c, np.full(len(table), np.nan))
     steady = meta.get("window", {}).get("steady") if isinstance(meta.get("window"), dict) \
         else None
+    cg = meta.get("coarse_graining") if isinstance(meta.get("coarse_graining"), dict) else {}
+    kernel = cg.get("kernel", "gaussian")
+    noise_model = cg.get("noise_model", "kernel_derivative")
     return FieldProfile(path=path, case=case, coordinate=coord,
                         x=table[coord].to_numpy(float), values=values, errors=errors,
                         width=float(width) * d, d=d, rho_s=rho_s,
                         walls=walls_of(case, measured), polar=case["geometry"] == "annular_shear",
-                        steady=steady if isinstance(steady, bool) else None, measured=measured)
+                        steady=steady if isinstance(steady, bool) else None, measured=measured,
+                        kernel=kernel, noise_model=noise_model)
 
 
 def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
     """(case for the steady solver, where its loading came from) for one field table.
 
-    The table's case with ``material`` (law, A, d, rho_s; ``phi`` the table's mean solid
-    fraction away from the walls where the geometry needs the weight) and the measured gap and
-    drive of ``geometry_measured`` through :func:`continuum.__main__.apply_dem_geometry`. Where
-    that refuses the table (one written before ``geometry_measured`` held the annulus' radii and
-    the chute's W: only the gap ``H``) the gap is applied as r_outer = r_inner + H or W = H;
-    else the case's own values are used. Note: ``phi`` here is the table's mean away from the
-    walls, where ``continuum solve --dem-fields`` takes the weight-consistent
-    ``geometry_measured.phi`` (docs/workflow.md).
+    The table's case with ``material``'s law and A (mu_s, b | mu_2, I_0, A), built by the
+    function that ``continuum solve --calibration ... --dem-fields`` uses,
+    :func:`continuum.__main__.dem_solver_case`: the case's d, rho_s and phi kept, the measured
+    gap and drive of ``geometry_measured`` applied and, for the geometries with gravity (unless
+    the case gives ``material.phi``), ``geometry_measured.phi``, the weight-consistent packing
+    (coarsegrain.measured): the inverse fit and the solve stage solve the same problem
+    (tests/test_calibration_nonlocal.py). Fallbacks for tables that the solve stage refuses:
+    without ``geometry_measured.phi``, phi is the table's mean solid fraction away from the
+    walls (:meth:`FieldProfile.mean_phi`); a table written before ``geometry_measured`` held the
+    annulus' radii and the chute's W (only the gap ``H``) gets r_outer = r_inner + H or W = H;
+    without ``geometry_measured`` the case's own values are used.
     """
-    from continuum.__main__ import apply_dem_geometry
+    from continuum.__main__ import _NEEDS_PHI, apply_calibration, dem_solver_case
 
     case = copy.deepcopy(profile.case)
-    mat = dict(material)
-    mat.setdefault("d", profile.d)
-    mat.setdefault("rho_s", profile.rho_s)
+    mat = case.setdefault("material", {})  # d, rho_s: the case's, as the solve stage's
     phi = profile.mean_phi()
-    if "phi" not in mat and phi is not None:
+    notes = []
+    if (case["geometry"] in _NEEDS_PHI and "phi" not in mat and phi is not None
+            and not isinstance(profile.measured.get("phi"), int | float)):
         mat["phi"] = phi
-    case["material"] = mat
+        notes.append("phi: the table's mean (no geometry_measured.phi)")
     source = "case"
     if profile.measured:
         try:
-            case = apply_dem_geometry(case, profile.path)
+            case = dem_solver_case(case, profile.path, material)
             source = "geometry_measured"
         except CaseError:
+            case = apply_calibration(case, material, str(profile.path))
             gap = profile.measured.get("H")
             if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
                 case["domain"]["r_outer"] = float(case["domain"]["r_inner"]) + float(gap)
@@ -205,4 +217,8 @@ def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
             elif case["geometry"] == "vertical_chute" and isinstance(gap, int | float) and gap > 0:
                 case["domain"]["W"] = float(gap)
                 source = "geometry_measured.H as W"
+    else:
+        case = apply_calibration(case, material, str(profile.path))
+    if notes:
+        source += "; " + "; ".join(notes)
     return validate_case(case, str(profile.path)), source

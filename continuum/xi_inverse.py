@@ -13,15 +13,29 @@ over the bins farther than ``wall_margin`` kernel widths from the walls, with f 
 floor of the case (``rate_floor`` times the median shear-rate error of its bins): where the flow
 creeps the log rate is compared (a plug prediction, gd_m = 0 < gd, costs (ln f - ln gd)^2 / ...),
 not only v. Kernel-correlated bins hold about n_eff = span / (2 sqrt(pi) w) + 1 independent
-samples of n (calibration.independent_bins); the factor n_eff / n makes Phi a chi^2 of
-independent samples, so Delta Phi = 1 is a 1-sigma interval.
+samples of n (calibration.independent_bins); the factor n_eff / n weights each case by its
+independent samples (and makes Phi roughly a chi^2, for the scan).
 
 theta = (A [, mu_s, b | mu_2, I_0] [, g_w per case and boundary]). The objective is scanned over
-A on a grid (others at their best values), refined by a bounded minimisation, and A's error is
-sqrt(2 / Phi''(A)) from the curvature at the minimum (all free parameters: the Gauss-Newton
-covariance (J^T J)^-1). Errors of the local law's parameters when they are held fixed (taken
-from the plane-shear fit) are propagated by the implicit derivative dA/dtheta_l =
--(J_A . J_l) / (J_A . J_A).
+A on a grid (others at their best values) and refined by a bounded minimisation (all free
+parameters: least squares). Errors: the n_eff / n factor only weights the cases; the
+kernel-correlated bins are accounted for by the sandwich (robust) covariance of the least-squares
+estimate,
+
+    cov(theta) = (J^T J)^-1 J^T C J (J^T J)^-1,
+
+J the Jacobian of the residuals (each case's factor sqrt(n_eff / n) included), C their covariance:
+per case (n_eff / n) times the correlation of its error-weighted residuals [v; ln gamma_dot]
+between bins, taken from the coarse-graining kernel (continuum.noise_correlation: the kernel's
+autocorrelation for v; for the shear rate, the derivative structure of coarsegrain's
+gamma_dot = |dv/dq|, or independent fields for tables that declare
+``coarse_graining.noise_model: independent_fields``), cases independent. For independent bins
+(C = identity, factor 1) it is the Gauss-Newton (J^T J)^-1. ``error_curvature`` beside it is
+sqrt(2 / Phi''(A)) of the n_eff-scaled objective (its Delta Phi = 1 interval), which
+under-covers: the n_eff count is a rough stand-in for the correlation (docs/calibration.md,
+Uncertainty). Errors of the local law's parameters when they are held fixed (taken from the
+plane-shear fit) are propagated by the implicit derivative of the minimum,
+dtheta/dtheta_l = -(J^T J)^-1 J^T J_l.
 """
 
 from __future__ import annotations
@@ -35,6 +49,7 @@ from scipy.optimize import least_squares, minimize_scalar
 from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case
+from continuum.noise_correlation import KERNELS, NOISE_MODELS, velocity_rate_correlation
 from continuum.steady import solve
 
 
@@ -63,6 +78,8 @@ class CaseData:
     used: np.ndarray
     floor: float
     scale: float  # sqrt(n_eff / n)
+    corr: np.ndarray  # correlation of the error-weighted residuals [v; ln rate] (2n x 2n)
+    correlation: str  # what corr is (continuum.noise_correlation)
     loading_source: str = ""
 
 
@@ -83,7 +100,42 @@ def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
     floor = opts.rate_floor * float(np.median(rate_err))
     x = profile.x[used]
     n_eff = _independent(int(used.sum()), float(x.max() - x.min()), profile.width)
-    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()))
+    meta = profile.path.with_suffix(".json")
+    if profile.kernel not in KERNELS:
+        raise InverseFitError(f"{meta}: coarse_graining.kernel = {profile.kernel!r}: the "
+                              f"noise correlation knows {', '.join(KERNELS)}")
+    if profile.noise_model not in NOISE_MODELS:
+        raise InverseFitError(f"{meta}: coarse_graining.noise_model = {profile.noise_model!r}: "
+                              f"must be one of {', '.join(NOISE_MODELS)}")
+    corr, what = velocity_rate_correlation(x, profile.kernel, profile.width, profile.noise_model,
+                                           rate_sign(profile, used), profile.polar)
+    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), corr, what)
+
+
+def rate_sign(profile: FieldProfile, used: np.ndarray) -> np.ndarray:
+    """Sign of the signed shear rate at the used bins (the table's gamma_dot is its modulus):
+    of dv/dq, annular r d(v/r)/dr, from the table's v."""
+    x, v = profile.x[used], profile.values["v"][used]
+    if x.size < 2:
+        return np.ones(x.size)
+    slope = x * np.gradient(v / x, x) if profile.polar else np.gradient(v, x)
+    return np.where(slope < 0, -1.0, 1.0)
+
+
+def sandwich(J: np.ndarray, cases: list[CaseData]) -> np.ndarray:
+    """(J^T J)^-1 J^T C J (J^T J)^-1 for residuals ordered case by case as
+    :meth:`Problem.case_residuals` writes them (module docstring); LinAlgError when J^T J is
+    singular."""
+    bread = np.linalg.inv(J.T @ J)
+    meat = np.zeros_like(bread)
+    start = 0
+    for c in cases:
+        rows = J[start:start + c.corr.shape[0]]
+        meat += c.scale**2 * rows.T @ c.corr @ rows
+        start += c.corr.shape[0]
+    if start != J.shape[0]:
+        raise ValueError(f"sandwich: {J.shape[0]} residuals, the cases hold {start}")
+    return bread @ meat @ bread
 
 
 class Problem:
@@ -220,13 +272,14 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         jac.append((problem.residuals(trial) - r0) / step)
     J = np.array(jac).T
     try:
-        cov = np.linalg.inv(J.T @ J)
-        error = math.sqrt(max(cov[0, 0], 0.0)) if theta.size > 1 else error_curvature
+        gauss_newton = np.linalg.inv(J.T @ J)
+        cov = sandwich(J, cases)
+        error = math.sqrt(cov[0, 0]) if cov[0, 0] > 0 else math.inf
     except np.linalg.LinAlgError:
-        cov, error = None, math.inf
+        gauss_newton, cov, error = None, None, math.inf
     law_var = 0.0
     law_fixed = [n for n in (param_cov or {}).get("params", []) if n not in free]
-    if law_fixed:
+    if law_fixed and gauss_newton is not None:
         names = param_cov["params"]
         cov_l = np.asarray(param_cov["matrix"], float)
         sel = [names.index(n) for n in law_fixed]
@@ -235,7 +288,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
             step = 1e-4 * max(abs(params[n]), 1e-3)
             shifted = Problem(cases, law, dict(start, **{n: params[n] + step}), free, opts)
             j_l = (shifted.residuals(theta) - r0) / step
-            grads.append(-float(J[:, 0] @ j_l) / float(J[:, 0] @ J[:, 0]))
+            grads.append(-float((gauss_newton @ (J.T @ j_l))[0]))
         grads = np.array(grads)
         law_var = float(grads @ cov_l[np.ix_(sel, sel)] @ grads)
     total = math.sqrt(error**2 + law_var) if math.isfinite(error) else math.inf
@@ -248,6 +301,9 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "error_statistical": error,
         "error_curvature": error_curvature,
         "error_from_local_law": math.sqrt(law_var),
+        "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C the residuals' "
+                         "kernel correlation per case (continuum.xi_inverse); error_curvature: "
+                         "Delta Phi = 1 of the n_eff-scaled objective"),
         "objective_min": f0,
         "n_bins": n_bins,
         "objective_scan": {"A": [float(a) for a in grid], "objective": [float(p) for p in phi],
@@ -256,6 +312,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "fitted": {name: float(v) for name, v in zip(free, theta, strict=True)},
         "cases": {c.profile.name: {"rate_floor": c.floor, "n_bins": int(c.used.sum()),
                                    "independent_fraction": c.scale**2,
+                                   "noise_correlation": c.correlation,
                                    "loading": c.loading_source} for c in cases},
         "bounds": list(opts.A_bounds),
         "solver_nodes": opts.nodes,
@@ -289,8 +346,8 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     {<boundary>: {value: g_w}}``) at each of ``boundaries`` (default: all of the geometry's)
     that makes the steady solver's profiles fit this run's, with the law and A held at
     ``params`` (mu_s, b | mu_2, I_0, A: the calibrated values). Same misfit as
-    :func:`fit_inverse` on this case alone; errors from the Gauss-Newton covariance
-    (J^T J)^-1 of the n_eff-scaled residuals (Delta Phi = 1).
+    :func:`fit_inverse` on this case alone; errors from the same sandwich covariance
+    (:func:`sandwich`: the residuals' kernel correlation, module docstring).
 
     Returns {boundary: {"value", "error", "at_bound"}}, ``objective_min``, ``n_bins``,
     ``A`` (held), ``rate_floor``. Raises InverseFitError when the case has too few bins or an
@@ -315,7 +372,7 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
                            diff_step=1e-4)
     try:
-        cov = np.linalg.inv(result.jac.T @ result.jac)
+        cov = sandwich(np.asarray(result.jac), [data])
         errors = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
         errors = np.full(len(free), math.inf)

@@ -84,14 +84,22 @@ def test_noise_free_direct_extraction_is_exact_for_a_narrow_kernel(tmp_path):
 
 
 def test_intervals_cover_the_true_A_over_seeds(tmp_path):
-    """2-sigma coverage over 12 seeds at w = 0.5 d. Expected for exact intervals: 95 %. Measured
-    here: inverse 9/12 (the n_eff/n correction of kernel-correlated bins is approximate),
-    direct 11/12 (its kernel bias, +2.5 % at w = 0.5 d, is below its 2-sigma interval).
-    Required here: most seeds (>= 7 of 12). The local law is held at its true values so
-    that the interval under test is A's own."""
+    """2-sigma coverage over 40 seeds at w = 0.5 d, the local law held at its true values so
+    that the interval under test is A's own. The inverse fit's interval is the sandwich
+    covariance with the kernel correlation of the residuals (continuum.xi_inverse).
+
+    Binomial numbers for X inside of 40: an exact 95 % interval gives X >= 33 with probability
+    0.9993 (X >= 35: 0.986); an interval that covers 85 % passes X >= 33 with 0.76, one that
+    covers 80 % with 0.44. Required: X >= 33 for the inverse fit, X >= 30 for the direct
+    extraction (its kernel bias, +2.5 % at w = 0.5 d, is about one of its standard errors:
+    P(X >= 30) = 0.81 at the 83 % that a 1-sigma bias gives, 0.27 at 70 %).
+    Measured on these seeds (100 .. 139): inverse 34/40 (the n_eff/n curvature interval it
+    replaces: also 34/40; over 142 seeds 91.5 %, the sandwich errors 3 % larger, 92 %), direct
+    33/40 (48/60 over 60 seeds). What is left of the inverse fit's under-coverage (its spread is
+    1.1 times its error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     inside = {"direct": 0, "inverse": 0}
-    seeds = 12
+    seeds = 40
     for seed in range(seeds):
         rng = np.random.default_rng(100 + seed)
         profiles = [read_field_profile(p) for p in tables(tmp_path / str(seed), rng,
@@ -101,7 +109,81 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
         direct, _ = extract(profiles, "linear", params)
         inside["direct"] += abs(direct["A"]["value"] - TRUE["A"]) < 2 * direct["A"]["error"]
     print("2-sigma coverage over", seeds, "seeds:", inside)
-    assert inside["inverse"] >= 7 and inside["direct"] >= 7, inside
+    assert inside["inverse"] >= 33 and inside["direct"] >= 30, inside
+
+
+def test_inverse_error_is_the_sandwich_of_the_kernel_correlated_residuals(tmp_path):
+    """A's error is (J^T J)^-1 J^T C J (J^T J)^-1 with C the residuals' kernel correlation:
+    recomputed here from the fit's cases; with C = identity it would be the Gauss-Newton error
+    of independent bins, smaller; and a table that declares the coarse graining's derivative
+    noise model (gamma_dot = |dv/dq|, the default) gets v-rate cross-correlations."""
+    from continuum.xi_inverse import InverseOptions, Problem, prepare_case, sandwich
+
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    paths = tables(tmp_path, np.random.default_rng(11), cases=(ANNULAR, GRAVITY))
+    profiles = [read_field_profile(p) for p in paths]
+    fit = fit_inverse(profiles, "linear", params)
+    opts = InverseOptions()
+    cases = [prepare_case(p, opts) for p in profiles]
+    problem = Problem(cases, "linear", dict(params), ["A"], opts)
+    a = fit["value"]
+    step = 1e-4 * a
+    J = ((problem.residuals([a + step]) - problem.residuals([a])) / step)[:, None]
+    assert fit["error"] == pytest.approx(np.sqrt(sandwich(J, cases)[0, 0]), rel=1e-3)
+    scale = np.concatenate([np.full(c.corr.shape[0], c.scale) for c in cases])
+    unscaled = J[:, 0] / scale
+    independent = 1.0 / np.sqrt(float(unscaled @ unscaled))
+    assert fit["error"] > 1.5 * independent  # correlated bins carry less information
+    # ... and the n_eff / n count was a fair stand-in here: curvature error within 10 %
+    assert fit["error_curvature"] == pytest.approx(fit["error"], rel=0.1)
+    n = cases[0].corr.shape[0] // 2
+    assert np.all(cases[0].corr[:n, n:] == 0)  # synthetic: fields independent
+    profiles[0].noise_model = "kernel_derivative"
+    derived = prepare_case(profiles[0], opts)
+    cross = derived.corr[:n, n:]
+    # v and the rate (its derivative) are correlated up to e^(-1/2) at D = sqrt(2) w
+    assert np.max(np.abs(cross)) == pytest.approx(np.exp(-0.5), abs=0.03)
+    # at D = 0 only the annulus' -v/r term of r d(v/r)/dr: sqrt(2) w / r
+    r = profiles[0].x[derived.used]
+    assert np.allclose(np.abs(np.diag(cross)), np.sqrt(2) * 0.5 / r, rtol=0.02)
+
+
+def test_inverse_fit_solves_the_case_of_the_solve_stage(tmp_path):
+    """The inverse fit's case for a field table (field_profiles.solver_case) is the one that
+    ``continuum solve --calibration --dem-fields`` runs for it: same gap, drive and phi, the
+    weight-consistent geometry_measured.phi (not the table's mean phi column)."""
+    import yaml
+
+    from continuum.__main__ import dem_solver_case
+    from continuum.case import load_case
+    from continuum.field_profiles import solver_case
+
+    path = tables(tmp_path, None, cases=(GRAVITY,))[0]
+    meta = json.loads(path.with_suffix(".json").read_text())
+    meta["geometry_measured"]["phi"] = 0.77  # the weight's packing, the columns' mean is 0.8
+    meta["geometry_measured"]["H"] = 29.5
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(meta["case"]))
+    material = {"mu_s": 0.3, "b": 0.95, "A": 0.6}
+    (tmp_path / "calibration.json").write_text(json.dumps(material))
+    profile = read_field_profile(path)
+    assert profile.mean_phi() == pytest.approx(0.8)
+    inverse_case, source = solver_case(profile, material)
+    solve_case = dem_solver_case(load_case(tmp_path / "case.yaml"), path, material)
+    assert inverse_case == solve_case and source == "geometry_measured"
+    assert inverse_case["material"]["phi"] == 0.77 and inverse_case["domain"]["H"] == 29.5
+    out = tmp_path / "solved.csv"
+    done = subprocess.run([sys.executable, "-m", "continuum", "solve", str(tmp_path / "case.yaml"),
+                           "--calibration", str(tmp_path / "calibration.json"),
+                           "--dem-fields", str(path), "--out", str(out)],
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert pd.read_csv(out)["phi"].iloc[0] == pytest.approx(0.77)
+    # a table without geometry_measured.phi: the mean of its phi column
+    del meta["geometry_measured"]["phi"]
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    fallback, source = solver_case(read_field_profile(path), material)
+    assert fallback["material"]["phi"] == pytest.approx(0.8) and "mean" in source
 
 
 def test_kernel_width_bias(tmp_path):

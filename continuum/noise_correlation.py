@@ -1,0 +1,120 @@
+"""Correlation of a field table's sampling noise between bins, from its coarse-graining kernel.
+
+A coarse-grained field is a kernel average f(x) = int K(x - x') s(x') dx' of a microscopic
+signal s whose sampling noise is (close to) white on the scale of the kernel. Its noise is then
+correlated between bins at distance D as the kernel's normalised autocorrelation
+
+    R(D) = int K(u) K(u + D) du / int K(u)^2 du,
+
+Gaussian kernel of standard deviation w: R(D) = exp(-D^2 / (4 w^2)); Lucy and Heaviside
+(``width`` = half the support, docs/contracts.md): R computed numerically (Heaviside: the
+triangle 1 - |D| / (2 w)).
+
+The shear rate of a table is correlated with its velocity according to how it was made
+(``noise_model``):
+
+* ``kernel_derivative`` (``python -m coarsegrain``: gamma_dot = |dv/dq| from the kernel's
+  derivative of the same sums, each time block's rate the derivative of the block's v, so the
+  rate's noise is the derivative of v's): with n(x) the unit noise of v (correlation R),
+  delta gamma_dot = s (n' - n / r) (s the sign of the rate; annular shear rate r d(v/r)/dr, the
+  n / r term absent in Cartesian coordinates), hence cov(n_k, n'_l) = -R'(x_k - x_l),
+  cov(n'_k, n'_l) = -R''(x_k - x_l): v and the rate are correlated (zero at D = 0, largest,
+  e^(-1/2) for the Gaussian, at D = sqrt(2) w) and the rate's own correlation,
+  (1 - D^2 / (2 w^2)) exp(-D^2 / (4 w^2)) for the Gaussian, integrates to zero. Needs a
+  kernel with a finite R''(0) (Gaussian, Lucy); for the Heaviside kernel the rate's noise is
+  taken as correlated like v's (R) and independent of it (``fallback`` in the description).
+* ``independent_fields`` (continuum.calibration_synthetic: each field gets its own
+  kernel-smoothed noise): every field correlated as R, the fields independent.
+
+The noise is taken as stationary in units of each bin's own error (the correlation of the
+error-weighted residuals): bins' errors that vary along the profile change the correlation only
+through that variation, neglected here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+KERNELS = ("gaussian", "lucy", "heaviside")
+NOISE_MODELS = ("kernel_derivative", "independent_fields")
+
+
+def _lucy(u: np.ndarray) -> np.ndarray:
+    r = np.minimum(np.abs(u), 1.0)
+    return (1 + 3 * r) * (1 - r) ** 3
+
+
+class Autocorrelation:
+    """R(D), R'(D), R''(D) of a kernel of the given width (module docstring)."""
+
+    def __init__(self, kernel: str, width: float):
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel {kernel!r}: the noise correlation knows "
+                             f"{', '.join(KERNELS)}")
+        if not (width > 0 and math.isfinite(width)):
+            raise ValueError(f"kernel width must be a finite number > 0, got {width!r}")
+        self.kernel, self.width = kernel, float(width)
+        self.smooth = kernel != "heaviside"  # R''(0) finite
+        if kernel == "lucy":  # numerical autocorrelation on a fine grid (support |D| < 2 w)
+            h = 1.0 / 400.0
+            u = np.arange(-1.0, 1.0 + h / 2, h)
+            k = _lucy(u)
+            full = np.correlate(k, k, mode="full") * h
+            lags = (np.arange(full.size) - (k.size - 1)) * h
+            self._lags = lags * self.width
+            self._r = full / full[k.size - 1]
+            self._r1 = np.gradient(self._r, self._lags)
+            self._r2 = np.gradient(self._r1, self._lags)
+
+    def values(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        D = np.asarray(D, float)
+        w = self.width
+        if self.kernel == "gaussian":
+            r = np.exp(-(D**2) / (4 * w**2))
+            return r, -D / (2 * w**2) * r, (D**2 / (4 * w**4) - 1 / (2 * w**2)) * r
+        if self.kernel == "heaviside":
+            r = np.maximum(0.0, 1.0 - np.abs(D) / (2 * w))
+            return r, np.where(np.abs(D) < 2 * w, -np.sign(D) / (2 * w), 0.0), np.zeros_like(D)
+        interp = [np.interp(D, self._lags, f, left=0.0, right=0.0)
+                  for f in (self._r, self._r1, self._r2)]
+        return interp[0], interp[1], interp[2]
+
+
+def velocity_rate_correlation(x: np.ndarray, kernel: str, width: float, noise_model: str,
+                              rate_sign: np.ndarray | None = None, polar: bool = False
+                              ) -> tuple[np.ndarray, str]:
+    """(correlation matrix of the noise of [v at x; gamma_dot at x], 2n x 2n; a description)
+    for a field table's bins ``x`` (module docstring). ``rate_sign``: the sign of the signed
+    rate (dv/dq; annular r d(v/r)/dr) at each bin (default +1); ``polar``: x is the radius."""
+    if noise_model not in NOISE_MODELS:
+        raise ValueError(f"noise model {noise_model!r}: must be one of "
+                         f"{', '.join(NOISE_MODELS)}")
+    x = np.asarray(x, float)
+    auto = Autocorrelation(kernel, width)
+    D = x[:, None] - x[None, :]
+    r, r1, r2 = auto.values(D)
+    n = x.size
+    if noise_model == "independent_fields" or not auto.smooth:
+        corr = np.zeros((2 * n, 2 * n))
+        corr[:n, :n] = corr[n:, n:] = r
+        what = (f"{kernel} kernel autocorrelation (w = {width:g}); v and gamma_dot independent")
+        if noise_model == "kernel_derivative":
+            what += (" (fallback: the Heaviside kernel's R''(0) is infinite, the derivative "
+                     "structure of the rate's noise is not modelled)")
+        return corr, what
+    s = np.ones(n) if rate_sign is None else np.where(np.asarray(rate_sign) < 0, -1.0, 1.0)
+    inv_r = 1.0 / x if polar else np.zeros(n)
+    cov_vv = r
+    # cov(n_k, s_l (n'_l - n_l / r_l)) = s_l (-R'(D_kl) - R(D_kl) / r_l)
+    cov_vg = (-r1 - r * inv_r[None, :]) * s[None, :]
+    # cov(n'_k - n_k/r_k, n'_l - n_l/r_l) = -R'' - R'/r_l + R'/r_k + R/(r_k r_l)
+    cov_gg = (-r2 - r1 * inv_r[None, :] + r1 * inv_r[:, None]
+              + r * inv_r[:, None] * inv_r[None, :]) * s[:, None] * s[None, :]
+    cov = np.block([[cov_vv, cov_vg], [cov_vg.T, cov_gg]])
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / sd[:, None] / sd[None, :]
+    what = (f"{kernel} kernel autocorrelation (w = {width:g}); gamma_dot's noise the "
+            "derivative of v's" + (" (r d(v/r)/dr)" if polar else ""))
+    return corr, what
