@@ -896,7 +896,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         direct_options=DirectOptions(window=args.xi_window, wall_margin=args.xi_wall_margin,
                                      z=args.xi_significance),
         inverse_options=InverseOptions(A_bounds=tuple(args.A_bounds),
-                                       rate_floor=args.rate_floor,
+                                       rate_floor=args.rate_floor, drive=args.inverse_drive,
                                        wall_margin=args.xi_wall_margin),
         kinematic_g=not args.no_kinematic_g, bootstrap=args.bootstrap,
         bootstrap_seed=args.bootstrap_seed)
@@ -958,6 +958,11 @@ def register_cli(subparsers) -> None:
                         metavar=("LOW", "HIGH"), help="inverse: search interval of A")
     parser.add_argument("--rate-floor", type=float, default=1.0,
                         help="inverse: log-rate floor, in median shear-rate errors")
+    parser.add_argument("--inverse-drive", choices=("wall", "stress", "near_wall"),
+                        default="near_wall",
+                        help="inverse: what drives each solved case: the measured wall speed, "
+                        "the measured wall shear stress or the DEM's near-wall velocities "
+                        "(default: near_wall, wall slip not read as nonlocality)")
     parser.add_argument("--no-kinematic-g", action="store_true",
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")

@@ -23,6 +23,7 @@ absolute terms, as in the DEM); g_err and I_err follow by propagation.
 
 from __future__ import annotations
 
+import copy
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,13 +67,21 @@ def correlated_noise(centres: np.ndarray, width: float, rng: np.random.Generator
 
 def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
                      noise: Noise = Noise(), spacing: float = 0.25,
-                     nodes: int = 2001) -> tuple[pd.DataFrame, dict]:
+                     nodes: int = 2001, slip: float = 0.0) -> tuple[pd.DataFrame, dict]:
     """(table, meta) of ``case`` (with its ``material``) solved by the nonlocal model.
 
-    ``rng = None`` gives the smoothed fields without noise (errors still written).
+    ``rng = None`` gives the smoothed fields without noise (errors still written). ``slip``:
+    the fraction of the moving wall's speed lost to slip on it, as in DEM runs (the flow is
+    solved at (1 - slip) times the case's drive, while ``geometry_measured`` records the case's
+    wall speed and the flow's velocities in the bins nearest the walls, ``v_near_low/high``).
     """
     case = validate_case(case, "synthetic case")
-    profile = solve(case, "nonlocal", nodes)
+    flowing = copy.deepcopy(case)
+    if slip:
+        for key in ("wall_velocity", "wall_omega"):
+            if key in flowing["loading"]:
+                flowing["loading"][key] *= 1.0 - slip
+    profile = solve(flowing, "nonlocal", nodes)
     fine = profile.table
     coord = GEOMETRIES[case["geometry"]].coordinate
     x = fine[coord].to_numpy()
@@ -113,27 +122,35 @@ def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
             "coarse_graining": {"kernel": "gaussian", "width": width, "bins": nbins,
                                 "coordinate": coord, "span": [lo, hi], "grain_diameter": d,
                                 "rho_s": rho_s},
-            "geometry_measured": _measured(case, lo, hi),
+            "geometry_measured": _measured(case, lo, hi, centres, values["v"], slip),
             "synthetic": {"material": material, "noise": noise.__dict__,
                           "solver_wall_mu": profile.solver.get("wall_mu")},
             "units": "reduced: d = 1, rho_s = 1"}
     return table, meta
 
 
-def _measured(case: dict, lo: float, hi: float) -> dict:
-    """What the coarse graining writes: the gap and the moving wall's speed."""
+def _measured(case: dict, lo: float, hi: float, centres: np.ndarray, v: np.ndarray,
+              slip: float) -> dict:
+    """What the coarse graining writes (coarsegrain.measured): the gap, the moving wall's speed
+    and, with ``slip``, the flow's velocities in the bins nearest the walls."""
     loading = case["loading"]
     speed = loading.get("wall_velocity")
     if case["geometry"] == "annular_shear" and "wall_omega" in loading:
         speed = 0.0  # the coarse graining measures the outer (type 3) wall's speed here
-    return {"H": hi - lo, "wall_velocity": speed}
+    out = {"H": hi - lo, "wall_velocity": speed}
+    if slip:
+        if "wall_omega" in loading:
+            out.update(wall_omega=loading["wall_omega"], r_inner=lo, r_outer=hi)
+        out.update(v_near_low=float(v[0]), coordinate_near_low=float(centres[0]),
+                   v_near_high=float(v[-1]), coordinate_near_high=float(centres[-1]))
+    return out
 
 
 def write_synthetic(case: dict, folder: str | Path, width: float,
                     rng: np.random.Generator | None, noise: Noise = Noise(),
-                    spacing: float = 0.25) -> Path:
+                    spacing: float = 0.25, slip: float = 0.0) -> Path:
     """Write ``folder/<case name>/fields.csv`` and its JSON; return the CSV path."""
-    table, meta = synthetic_fields(case, width, rng, noise, spacing)
+    table, meta = synthetic_fields(case, width, rng, noise, spacing, slip=slip)
     path = Path(folder) / case["name"] / "fields.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(path, index=False, float_format="%.10g")

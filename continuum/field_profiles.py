@@ -170,20 +170,27 @@ def read_field_profile(path: str | Path) -> FieldProfile:
                         steady=steady if isinstance(steady, bool) else None, measured=measured)
 
 
-def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
+def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> tuple[dict, str]:
     """(case for the steady solver, where its loading came from) for one field table.
 
     The table's case with ``material`` (law, A, d, rho_s; ``phi`` the table's mean solid
     fraction away from the walls where the geometry needs the weight) and the measured gap and
-    drive of ``geometry_measured`` through :func:`continuum.__main__.apply_dem_geometry`. Where
-    that refuses the table (one written before ``geometry_measured`` held the annulus' radii and
-    the chute's W: only the gap ``H``) the gap is applied as r_outer = r_inner + H or W = H;
-    else the case's own values are used. Note: ``phi`` here is the table's mean away from the
-    walls, where ``continuum solve --dem-fields`` takes the weight-consistent
-    ``geometry_measured.phi`` (docs/workflow.md).
+    drive of ``geometry_measured`` through :func:`continuum.__main__.apply_dem_geometry`, with
+    ``drive`` one of its drives (``wall``, ``stress``, ``near_wall``; a gravity-driven geometry
+    has no wall drive to replace, so ``stress`` means ``wall`` there). The source string names
+    the drive used (``... (drive near_wall)``): with ``near_wall`` the solved v must be shifted
+    by the fixed wall's near-wall velocity (:func:`continuum.__main__.near_wall_shift`). Where
+    the table lacks the drive's keys the measured wall speed drives it (said in the source);
+    where ``geometry_measured`` is refused altogether (a table written before it held the
+    annulus' radii and the chute's W: only the gap ``H``) the gap is applied as
+    r_outer = r_inner + H or W = H; else the case's own values are used. Note: ``phi`` here is
+    the table's mean away from the walls, where ``continuum solve --dem-fields`` takes the
+    weight-consistent ``geometry_measured.phi`` (docs/workflow.md).
     """
-    from continuum.__main__ import apply_dem_geometry
+    from continuum.__main__ import DRIVES, apply_dem_geometry
 
+    if drive not in DRIVES:
+        raise CaseError(f"drive {drive!r}: must be one of {', '.join(DRIVES)}")
     case = copy.deepcopy(profile.case)
     mat = dict(material)
     mat.setdefault("d", profile.d)
@@ -194,15 +201,22 @@ def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
     case["material"] = mat
     source = "case"
     if profile.measured:
-        try:
-            case = apply_dem_geometry(case, profile.path)
-            source = "geometry_measured"
-        except CaseError:
-            gap = profile.measured.get("H")
-            if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
-                case["domain"]["r_outer"] = float(case["domain"]["r_inner"]) + float(gap)
-                source = "geometry_measured.H as r_outer - r_inner; drive from the case"
-            elif case["geometry"] == "vertical_chute" and isinstance(gap, int | float) and gap > 0:
-                case["domain"]["W"] = float(gap)
-                source = "geometry_measured.H as W"
+        if drive == "stress" and not GEOMETRIES[case["geometry"]].drive_keys:
+            drive = "wall"
+        tries = [drive] if drive == "wall" else [drive, "wall"]
+        for k, used in enumerate(tries):
+            try:
+                solved = apply_dem_geometry(case, profile.path, used)
+            except CaseError:
+                continue
+            source = f"geometry_measured (drive {used})" + (
+                f"; {drive} keys missing" if k else "")
+            return validate_case(solved, str(profile.path)), source
+        gap = profile.measured.get("H")
+        if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
+            case["domain"]["r_outer"] = float(case["domain"]["r_inner"]) + float(gap)
+            source = "geometry_measured.H as r_outer - r_inner; drive from the case"
+        elif case["geometry"] == "vertical_chute" and isinstance(gap, int | float) and gap > 0:
+            case["domain"]["W"] = float(gap)
+            source = "geometry_measured.H as W"
     return validate_case(case, str(profile.path)), source

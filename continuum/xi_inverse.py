@@ -32,10 +32,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
+from continuum.__main__ import _VELOCITY_DRIVE, DRIVES, near_wall_drive, near_wall_shift
 from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case
 from continuum.steady import solve
+
+INVERSE_DRIVES = ("fitted", *DRIVES)
 
 
 class InverseFitError(ValueError):
@@ -49,6 +52,11 @@ class InverseOptions:
     nodes: int = 401
     wall_margin: float = 2.0  # kernel widths
     rate_floor: float = 1.0  # times the median shear-rate error of a case
+    # what drives each solved case: "fitted" (the flowing layer's drive and the fixed wall's
+    # slip fitted per case, so that wall slip, which NGF's wall conditions do not hold, is not
+    # read as nonlocality) or one of continuum.__main__.DRIVES (docs/calibration.md, "Drive")
+    drive: str = "fitted"
+    drive_scale_bounds: tuple[float, float] = (0.02, 1.5)  # fitted drive / measured wall drive
 
 
 def _independent(n: int, span: float, width: float) -> float:
@@ -64,9 +72,15 @@ class CaseData:
     floor: float
     scale: float  # sqrt(n_eff / n)
     loading_source: str = ""
+    drive_scale: float = 1.0  # drive "fitted": the solved drive / the measured wall drive
+    shift: float = 0.0  # drive "fitted": the fixed wall's slip (v, or Omega for the annulus)
+    drive_key: str | None = None  # the loading key scaled by drive_scale (None: no wall drive)
 
 
 def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
+    if opts.drive not in INVERSE_DRIVES:
+        raise InverseFitError(f"--inverse-drive {opts.drive!r}: must be one of "
+                              f"{', '.join(INVERSE_DRIVES)}")
     needed = ("v", "gamma_dot")
     for name in needed:
         if name not in profile.values:
@@ -83,7 +97,8 @@ def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
     floor = opts.rate_floor * float(np.median(rate_err))
     x = profile.x[used]
     n_eff = _independent(int(used.sum()), float(x.max() - x.min()), profile.width)
-    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()))
+    drive_key = _VELOCITY_DRIVE.get(profile.geometry) if opts.drive == "fitted" else None
+    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), drive_key=drive_key)
 
 
 class Problem:
@@ -100,7 +115,11 @@ class Problem:
 
     def case_residuals(self, data: CaseData, values: dict) -> np.ndarray:
         prof = data.profile
-        case, source = solver_case(prof, self.material(values))
+        drive = "wall" if self.opts.drive == "fitted" else self.opts.drive
+        case, source = solver_case(prof, self.material(values), drive)
+        if data.drive_key and data.drive_key in case["loading"]:
+            case["loading"][data.drive_key] *= data.drive_scale
+            source += "; drive and fixed-wall slip fitted"
         data.loading_source = source
         for boundary in GEOMETRIES[case["geometry"]].boundaries:
             key = f"g_w:{prof.name}:{boundary}"
@@ -109,6 +128,9 @@ class Problem:
         x_bins = prof.x[data.used]
         try:
             table = solve(case, "nonlocal", self.opts.nodes).table
+            if "(drive near_wall)" in source:  # v of the fixed wall(s): the DEM's near-wall v
+                near_wall_shift(table, case["geometry"], prof.coordinate, prof.measured,
+                                prof.path.with_suffix(".json"))
             x = table[prof.coordinate].to_numpy()
             v_m = gaussian_smooth(x, table["v"].to_numpy(), x_bins, prof.width)
             rate_m = gaussian_smooth(x, table["gamma_dot"].to_numpy(), x_bins, prof.width)
@@ -117,6 +139,13 @@ class Problem:
             rate_m = np.zeros_like(x_bins)
         self.evaluations += 1
         v, v_err = prof.values["v"][data.used], prof.errors["v"][data.used]
+        if self.opts.drive == "fitted":
+            # the fixed wall's slip: v + c (the annulus: a rigid rotation, v + c r), c by
+            # weighted least squares -- linear, so profiled out exactly
+            basis = x_bins if prof.geometry == "annular_shear" else np.ones_like(x_bins)
+            w = 1.0 / v_err**2
+            data.shift = float(np.sum(w * basis * (v - v_m)) / np.sum(w * basis**2))
+            v_m = v_m + data.shift * basis
         rate = prof.values["gamma_dot"][data.used]
         rate_err = prof.errors["gamma_dot"][data.used]
         f = data.floor
@@ -124,6 +153,69 @@ class Problem:
         r_l = (np.log(np.maximum(rate_m, f)) - np.log(np.maximum(rate, f))) / (
             rate_err / np.maximum(rate, f))
         return data.scale * np.concatenate([r_v, r_l])
+
+    def initial_drive_scales(self) -> None:
+        """Drive "fitted": start each wall-driven case at the drive its near-wall DEM velocities
+        give (continuum.__main__.near_wall_drive) over the measured wall drive, else at 1."""
+        for data in self.cases:
+            if not data.drive_key:
+                continue
+            measured = data.profile.measured
+            try:
+                near = near_wall_drive(data.profile.geometry, measured,
+                                       data.profile.path.with_suffix(".json"))
+                wall = float(measured[data.drive_key])
+                data.drive_scale = float(np.clip(near / wall, *self.opts.drive_scale_bounds))
+            except (CaseError, KeyError, TypeError, ZeroDivisionError):
+                data.drive_scale = 1.0
+
+    def joint_fit(self, theta, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+        """Least squares of the free parameters and, with drive "fitted", of every wall-driven
+        case's log drive scale (a case's scale enters only its own residuals: a sparse
+        Jacobian, differenced in two groups)."""
+        driven = [c for c in self.cases if c.drive_key]
+        n = len(self.free)
+        rows = [2 * int(c.used.sum()) for c in self.cases]
+        sparsity = np.zeros((sum(rows), n + len(driven)), dtype=int)
+        sparsity[:, :n] = 1
+        start = np.cumsum([0, *rows])
+        for j, data in enumerate(driven):
+            k = self.cases.index(data)
+            sparsity[start[k]:start[k + 1], n + j] = 1
+
+        def residuals(full):
+            for data, log_s in zip(driven, full[n:], strict=True):
+                data.drive_scale = math.exp(log_s)
+            return self.residuals(full[:n])
+
+        s_low, s_high = (math.log(v) for v in self.opts.drive_scale_bounds)
+        x0 = np.concatenate([np.clip(theta, lower + 1e-12, upper - 1e-12),
+                             [math.log(c.drive_scale) for c in driven]])
+        result = least_squares(residuals, x0, jac_sparsity=sparsity if driven else None,
+                               bounds=(np.concatenate([lower, [s_low] * len(driven)]),
+                                       np.concatenate([upper, [s_high] * len(driven)])),
+                               x_scale="jac", diff_step=1e-4)
+        residuals(result.x)
+        return result.x[:n], result.jac.toarray() if hasattr(result.jac, "toarray") \
+            else np.asarray(result.jac)
+
+    def drive_jacobian(self, theta, r0: np.ndarray) -> list[np.ndarray]:
+        """Columns d residuals / d log s of the fitted drive scales (forward differences)."""
+        values = self.values(theta)
+        columns = []
+        for k, data in enumerate(self.cases):
+            if not data.drive_key:
+                continue
+            kept, step = data.drive_scale, 1e-4
+            data.drive_scale = kept * math.exp(step)
+            column = np.zeros_like(r0)
+            start = sum(2 * int(c.used.sum()) for c in self.cases[:k])
+            block = self.case_residuals(data, values)
+            column[start:start + block.size] = (block - r0[start:start + block.size]) / step
+            data.drive_scale = kept
+            self.case_residuals(data, values)  # restore the case's shift
+            columns.append(column)
+        return columns
 
     def values(self, theta) -> dict:
         return dict(self.params) | dict(zip(self.free, map(float, theta), strict=True))
@@ -153,6 +245,22 @@ def _bounds(free: list[str], params: dict, law: str, opts: InverseOptions, cases
             lower.append(1e-4)
             upper.append(10.0)
     return np.array(lower), np.array(upper)
+
+
+def refine(problem: Problem, grid: np.ndarray, phi: np.ndarray, others: list, lower, upper):
+    """The minimum of the objective from its scan ``phi`` over ``grid``: bounded minimisation of
+    A between the scan's neighbours of its smallest value (A alone), or least squares of all
+    free parameters from there."""
+    k = int(np.argmin(phi))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    if len(problem.free) == 1:
+        best = minimize_scalar(lambda a: problem.objective([a]), bounds=(lo, hi),
+                               method="bounded", options={"xatol": 1e-6 * grid[k]})
+        return np.array([best.x])
+    x0 = np.clip([grid[k], *others], lower + 1e-12, upper - 1e-12)
+    result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
+                           diff_step=1e-4)
+    return result.x
 
 
 def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra=(),
@@ -190,18 +298,14 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     def scan(rest):
         return np.array([problem.objective([a, *rest]) for a in grid])
 
+    fitted_drive = any(c.drive_key for c in cases)
+    if fitted_drive:
+        problem.initial_drive_scales()
     phi = scan(others)
-    k = int(np.argmin(phi))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    if len(free) == 1:
-        best = minimize_scalar(lambda a: problem.objective([a]), bounds=(lo, hi),
-                               method="bounded", options={"xatol": 1e-6 * grid[k]})
-        theta = np.array([best.x])
-    else:
-        x0 = np.clip([grid[k], *others], lower + 1e-12, upper - 1e-12)
-        result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
-                               diff_step=1e-4)
-        theta = result.x
+    theta = refine(problem, grid, phi, others, lower, upper)
+    if fitted_drive:  # A (and the others) jointly with the drives, from the scan's minimum
+        theta, _ = problem.joint_fit(theta, lower, upper)
+    if fitted_drive or len(free) > 1:
         phi = scan(list(theta[1:]))  # the scan at the other parameters' best values
     A = float(theta[0])
     h = 0.01 * A
@@ -219,9 +323,13 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         trial[i] += step
         jac.append((problem.residuals(trial) - r0) / step)
     J = np.array(jac).T
+    drive_columns = problem.drive_jacobian(theta, r0) if fitted_drive else []
+    J_all = np.column_stack([J, *drive_columns]) if drive_columns else J
     try:
-        cov = np.linalg.inv(J.T @ J)
-        error = math.sqrt(max(cov[0, 0], 0.0)) if theta.size > 1 else error_curvature
+        cov_all = np.linalg.inv(J_all.T @ J_all)  # A's error marginal over the drives
+        cov = cov_all[:theta.size, :theta.size]
+        error = (math.sqrt(max(cov[0, 0], 0.0)) if J_all.shape[1] > 1
+                 else error_curvature)
     except np.linalg.LinAlgError:
         cov, error = None, math.inf
     law_var = 0.0
@@ -256,9 +364,14 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "fitted": {name: float(v) for name, v in zip(free, theta, strict=True)},
         "cases": {c.profile.name: {"rate_floor": c.floor, "n_bins": int(c.used.sum()),
                                    "independent_fraction": c.scale**2,
-                                   "loading": c.loading_source} for c in cases},
+                                   "loading": c.loading_source}
+                  | ({"drive_scale": c.drive_scale, "slip_fraction": 1.0 - c.drive_scale}
+                     if c.drive_key else {})
+                  | ({"fixed_wall_slip": c.shift} if opts.drive == "fitted" else {})
+                  for c in cases},
         "bounds": list(opts.A_bounds),
         "solver_nodes": opts.nodes,
+        "drive": opts.drive,
         "evaluations": problem.evaluations,
         "informative_cases": [c.profile.name for c in informative],
     }
@@ -312,19 +425,23 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     problem = Problem([data], law, dict(params), free, opts)
     lower, upper = _bounds(free, params, law, opts, [data])
     x0 = np.clip(np.maximum(start, 1e-6), lower + 1e-12, upper - 1e-12)
-    result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
-                           diff_step=1e-4)
+    problem.initial_drive_scales()
+    theta, jac = problem.joint_fit(x0, lower, upper)  # with drive "fitted": the drive too
     try:
-        cov = np.linalg.inv(result.jac.T @ result.jac)
-        errors = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        cov = np.linalg.inv(jac.T @ jac)  # marginal over the fitted drive
+        errors = np.sqrt(np.maximum(np.diag(cov)[:len(free)], 0.0))
     except np.linalg.LinAlgError:
         errors = np.full(len(free), math.inf)
     out: dict = {}
     for k, boundary in enumerate(boundaries):
-        value = float(result.x[k])
+        value = float(theta[k])
         out[boundary] = {"value": value, "error": float(errors[k]),
                          "at_bound": bool(value <= lower[k] * 1.0001 + 1e-12
                                           or value >= upper[k] * 0.9999)}
-    out.update({"objective_min": float(2.0 * result.cost), "n_bins": int(data.used.sum()),
+    out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
                 "A": float(params["A"]), "rate_floor": data.floor})
+    if data.drive_key:
+        out["drive_scale"] = data.drive_scale
+    if opts.drive == "fitted":
+        out["fixed_wall_slip"] = data.shift
     return out

@@ -16,7 +16,7 @@ from continuum.calibration import CalibrationError, calibrate
 from continuum.calibration_synthetic import Noise, write_synthetic
 from continuum.field_profiles import read_field_profile
 from continuum.xi_direct import extract
-from continuum.xi_inverse import fit_inverse
+from continuum.xi_inverse import InverseOptions, fit_inverse
 
 TRUE = {"mu_s": 0.31, "b": 0.9, "A": 0.55}
 MATERIAL = {**TRUE, "phi": 0.8}
@@ -123,14 +123,46 @@ def test_kernel_width_bias(tmp_path):
 
 def test_wall_fluidity_fitted_with_A(tmp_path):
     """A wall fluidity g_w (fluidity_bc {value: g_w}) at the annulus' outer wall, fitted
-    jointly with A: both recovered."""
+    jointly with A, with the drives fitted (the default) and with the measured wall drive: A
+    within 5 %, g_w within 2 of its standard errors (~45 % here: the outer wall creeps, and
+    only bins 2 w away from it enter the fit)."""
     g_w = 2e-3
     annular = {**ANNULAR, "fluidity_bc": {"inner": "neumann", "outer": {"value": g_w}}}
     paths = tables(tmp_path, np.random.default_rng(7), cases=(annular, GRAVITY))
-    fit = fit_inverse([read_field_profile(p) for p in paths], "linear",
-                      {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}, wall_fluidity=("outer",))
-    assert fit["value"] == pytest.approx(TRUE["A"], rel=0.05)
-    assert fit["fitted"]["g_w:annular:outer"] == pytest.approx(g_w, rel=0.2)
+    for drive in ("fitted", "wall"):
+        fit = fit_inverse([read_field_profile(p) for p in paths], "linear",
+                          {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}, wall_fluidity=("outer",),
+                          opts=InverseOptions(drive=drive))
+        assert fit["value"] == pytest.approx(TRUE["A"], rel=0.05)
+        cov = fit["covariance"]
+        k = cov["params"].index("g_w:annular:outer")
+        error = np.sqrt(cov["matrix"][k][k])
+        assert 0 < error < g_w
+        assert abs(fit["fitted"]["g_w:annular:outer"] - g_w) < 2 * error, drive
+
+
+def test_wall_slip_is_not_read_as_nonlocality(tmp_path):
+    """DEM walls slip: synthetic tables whose flow takes up only 70 % of the moving wall's
+    speed (calibration_synthetic slip = 0.3; geometry_measured holds the wall's speed and the
+    near-wall velocities). With the drives fitted (the default) A is recovered within 5 %
+    and each case's drive scale within 2 % of 0.7; driven by the measured wall speed the fit
+    reads the slip as a far smaller A (measured 0.31 for the true 0.55); driven by the
+    near-wall velocities (the bins nearest the walls, which the kernel smooths) it is biased
+    high (0.65)."""
+    rng = np.random.default_rng(3)
+    profiles = [read_field_profile(write_synthetic(c, tmp_path, 0.5, rng, NOISE, slip=0.3))
+                for c in (ANNULAR, GRAVITY)]
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    fitted = fit_inverse(profiles, "linear", params)
+    assert fitted["drive"] == "fitted"
+    assert fitted["value"] == pytest.approx(TRUE["A"], rel=0.05)
+    assert abs(fitted["value"] - TRUE["A"]) < 3 * fitted["error"]
+    for name in ("annular", "gravity"):
+        assert fitted["cases"][name]["drive_scale"] == pytest.approx(0.7, rel=0.02)
+    wall = fit_inverse(profiles, "linear", params, opts=InverseOptions(drive="wall"))
+    assert wall["value"] < 0.7 * TRUE["A"]
+    near = fit_inverse(profiles, "linear", params, opts=InverseOptions(drive="near_wall"))
+    assert near["value"] > 1.1 * TRUE["A"]
 
 
 def test_ill_posed_input_is_refused_or_flagged(tmp_path):

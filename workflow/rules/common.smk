@@ -166,6 +166,7 @@ def calibration_args():
     for key, option in (
         ("xi_wall_margin", "--xi-wall-margin"),
         ("rate_floor", "--rate-floor"),
+        ("inverse_drive", "--inverse-drive"),
         ("bootstrap", "--bootstrap"),
     ):
         if key in CALIBRATION:

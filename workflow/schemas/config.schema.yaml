@@ -248,6 +248,14 @@ properties:
         $ref: "#/$defs/positive"
         default: 1.0
         description: "inverse fit: log-rate floor, in median shear-rate errors of a case"
+      inverse_drive:
+        type: string
+        enum: [wall, stress, near_wall]
+        default: near_wall
+        description: >-
+          inverse fit: what drives each solved case (--inverse-drive): the measured wall
+          speed, the measured wall shear stress, or the DEM's velocity difference across the
+          flowing layer (near_wall: wall slip is not read as nonlocality)
       kinematic_g:
         type: boolean
         default: true
