@@ -7,11 +7,9 @@
 #     cannot produce (a plug) and NGF can;
 #   * plane shear under gravity (the stress ratio falls with depth, H = 24): creep below the
 #     yielded upper layer.
-# Expected wall clock on a 2-core machine (snakemake --cores 2): ~12 minutes, set by the DEM runs
-# (estimate, not yet run as a whole: 7.7e9 atom-steps in all, from the rendered decks; plane
-# shear at ~1.2e7 atom-steps/s on one idle core (benchmarks/README.md); the annulus at 6.3e6
-# (annular_W0.2, 2132 disks, run alone at a load average of ~2: 105 s to strain 3, +43 s to
-# strain 5): ~1000 s of DEM CPU, two runs at a time; the longest, annular_W0.05, ~8 minutes).
+# Wall clock on a 2-core machine (snakemake --cores 2): ~14 minutes measured for the earlier
+# lengths (2026-12-21, clean clone, 81 steps), set by the DEM runs; annular_W0.2 (2132 disks) to
+# strain 8 takes ~8.5 minutes alone and annular_W0.05 ~7.5, so ~17 minutes now (estimate).
 # The annulus creeps beyond r ~ r_inner sqrt(mu_wall/mu_s): in annular_W0.2 the coarse-grained
 # mu falls below mu_s (0.23) from r = 11.0 on, 74 % of the gap (mu 0.05 at the outer ring;
 # gamma_dot 0.11 in the shear band, 4e-4 at r = 16, above 2 standard errors across the gap).
@@ -41,9 +39,7 @@ geometry_defaults:
     domain: {r_inner: 6, r_outer: 26}
     loading: {pressure: 1.0}
     fluidity_bc: {inner: neumann, outer: neumann}
-    # averaged over strain 2..5: annular_W0.2 run alone (2026-12-21) still drifts at strain 3
-    # (v at r ~ 10; torques inner/outer 171/158 over the second half) and is balanced by strain 5
-    # (163.7/163.7; coarse-grained 2 pi r^2 s_rt over strain 2..5: 167.6 +- 4 % across the bulk)
+    # averaged over strain 2..5 (annular_W0.2: 4..8, below)
     run: {strain: 5.0, dumps: 100, seed: 777, prepare_time: 30, transient_strain: 2.0}
   shear_gravity:
     domain: {H: 24, L: 30}
@@ -54,10 +50,14 @@ geometry_defaults:
 cases:
   - {name: plane_V0.2, geometry: plane_shear, loading: {wall_velocity: 0.2}}   # I ~ 0.01
   - {name: plane_V0.6, geometry: plane_shear, loading: {wall_velocity: 0.6}}   # I ~ 0.03
-  - {name: plane_V2.0, geometry: plane_shear, loading: {wall_velocity: 2.0}}   # I ~ 0.1
+  # at V = 2 the velocity profile still drifts at strain 8 (one run, 2026-12-22): run to 16
+  - {name: plane_V2.0, geometry: plane_shear, loading: {wall_velocity: 2.0},
+     run: {strain: 16.0, dumps: 160}}   # I ~ 0.1
   # inner-ring speeds wall_omega r_inner = 0.3 and 1.2 (strain = wall speed t / gap)
   - {name: annular_W0.05, geometry: annular_shear, loading: {wall_omega: 0.05}}
-  - {name: annular_W0.2, geometry: annular_shear, loading: {wall_omega: 0.2}}
+  # steady only from strain 4 (run alone to strain 8, 2026-12-22: 511 s): averaged over 4..8
+  - {name: annular_W0.2, geometry: annular_shear, loading: {wall_omega: 0.2},
+     run: {strain: 8.0, dumps: 160, transient_strain: 4.0}}
   # weight 0.05 x 24 x phi ~ 0.95 P: the stress ratio halves from the top wall to the bottom
   - {name: gravity_V1.0, geometry: shear_gravity, loading: {wall_velocity: 1.0}}
 

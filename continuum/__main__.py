@@ -73,8 +73,10 @@ def apply_calibration(case: dict, calibration: dict, source: str = "calibration"
 
 # what drives the solved flow when it is given the DEM's fields (--drive, docs/workflow.md)
 DRIVES = ("wall", "stress", "near_wall")
+# the inverse fit's drives (continuum.xi_inverse): "fitted" fits each case's drive with A
+INVERSE_DRIVES = ("fitted", *DRIVES)
 # the measured key that replaces the case's velocity drive, per wall-driven geometry
-_VELOCITY_DRIVE = {"plane_shear": "wall_velocity", "shear_gravity": "wall_velocity",
+VELOCITY_DRIVE = {"plane_shear": "wall_velocity", "shear_gravity": "wall_velocity",
                    "annular_shear": "wall_omega"}
 _NEEDS_PHI = ("shear_gravity", "vertical_chute", "inclined_chute")
 
@@ -125,7 +127,7 @@ def apply_dem_geometry(case: dict, fields_path: str | Path, drive: str = "wall")
         phi = _measured(measured, "phi", meta_path, f"{geometry} needs the packing fraction")
         case.setdefault("material", {})["phi"] = phi
     if spec.drive_keys:
-        velocity_key = _VELOCITY_DRIVE[geometry]
+        velocity_key = VELOCITY_DRIVE[geometry]
         if drive == "wall":
             value = _measured(measured, velocity_key, meta_path, "the measured wall drive")
             replacement = {velocity_key: value}

@@ -896,7 +896,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         direct_options=DirectOptions(window=args.xi_window, wall_margin=args.xi_wall_margin,
                                      z=args.xi_significance),
         inverse_options=InverseOptions(A_bounds=tuple(args.A_bounds),
-                                       rate_floor=args.rate_floor,
+                                       rate_floor=args.rate_floor, drive=args.inverse_drive,
                                        wall_margin=args.xi_wall_margin),
         kinematic_g=not args.no_kinematic_g, bootstrap=args.bootstrap,
         bootstrap_seed=args.bootstrap_seed)
@@ -958,6 +958,14 @@ def register_cli(subparsers) -> None:
                         metavar=("LOW", "HIGH"), help="inverse: search interval of A")
     parser.add_argument("--rate-floor", type=float, default=1.0,
                         help="inverse: log-rate floor, in median shear-rate errors")
+    from continuum.__main__ import INVERSE_DRIVES
+
+    parser.add_argument("--inverse-drive", choices=INVERSE_DRIVES,
+                        default="fitted",
+                        help="inverse: what drives each solved case: fitted (each wall-driven "
+                        "case's drive and fixed-wall slip fitted with A: wall slip not read as "
+                        "nonlocality), or as solve --drive: the measured wall speed, wall shear "
+                        "stress or near-wall DEM velocities")
     parser.add_argument("--no-kinematic-g", action="store_true",
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")

@@ -178,23 +178,31 @@ def read_field_profile(path: str | Path) -> FieldProfile:
                         kernel=kernel, noise_model=noise_model)
 
 
-def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
+def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> tuple[dict, str]:
     """(case for the steady solver, where its loading came from) for one field table.
 
     The table's case with ``material``'s law and A (mu_s, b | mu_2, I_0, A), built by the
-    function that ``continuum solve --calibration ... --dem-fields`` uses,
+    function that ``continuum solve --calibration ... --dem-fields --drive DRIVE`` uses,
     :func:`continuum.__main__.dem_solver_case`: the case's d, rho_s and phi kept, the measured
     gap and drive of ``geometry_measured`` applied and, for the geometries with gravity (unless
     the case gives ``material.phi``), ``geometry_measured.phi``, the weight-consistent packing
     (coarsegrain.measured): the inverse fit and the solve stage solve the same problem
-    (tests/test_calibration_nonlocal.py). Fallbacks for tables that the solve stage refuses:
-    without ``geometry_measured.phi``, phi is the table's mean solid fraction away from the
-    walls (:meth:`FieldProfile.mean_phi`); a table written before ``geometry_measured`` held the
-    annulus' radii and the chute's W (only the gap ``H``) gets r_outer = r_inner + H or W = H;
-    without ``geometry_measured`` the case's own values are used.
+    (tests/test_calibration_nonlocal.py). ``drive`` is one of the solve stage's drives
+    (``wall``, ``stress``, ``near_wall``; a gravity-driven geometry has no wall drive to
+    replace, so ``stress`` means ``wall`` there); the source string names the drive used
+    (``... (drive near_wall)``: the solved v must then be shifted by the fixed wall's near-wall
+    velocity, :func:`continuum.__main__.near_wall_shift`); where the table lacks the drive's
+    keys the measured wall speed drives it (said in the source). Fallbacks for tables that the
+    solve stage refuses: without ``geometry_measured.phi``, phi is the table's mean solid
+    fraction away from the walls (:meth:`FieldProfile.mean_phi`); a table written before
+    ``geometry_measured`` held the annulus' radii and the chute's W (only the gap ``H``) gets
+    r_outer = r_inner + H or W = H; without ``geometry_measured`` the case's own values are
+    used.
     """
-    from continuum.__main__ import _NEEDS_PHI, apply_calibration, dem_solver_case
+    from continuum.__main__ import _NEEDS_PHI, DRIVES, apply_calibration, dem_solver_case
 
+    if drive not in DRIVES:
+        raise CaseError(f"drive {drive!r}: must be one of {', '.join(DRIVES)}")
     case = copy.deepcopy(profile.case)
     mat = case.setdefault("material", {})  # d, rho_s: the case's, as the solve stage's
     phi = profile.mean_phi()
@@ -205,18 +213,27 @@ def solver_case(profile: FieldProfile, material: dict) -> tuple[dict, str]:
         notes.append("phi: the table's mean (no geometry_measured.phi)")
     source = "case"
     if profile.measured:
-        try:
-            case = dem_solver_case(case, profile.path, material)
-            source = "geometry_measured"
-        except CaseError:
-            case = apply_calibration(case, material, str(profile.path))
-            gap = profile.measured.get("H")
-            if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
-                case["domain"]["r_outer"] = float(case["domain"]["r_inner"]) + float(gap)
-                source = "geometry_measured.H as r_outer - r_inner; drive from the case"
-            elif case["geometry"] == "vertical_chute" and isinstance(gap, int | float) and gap > 0:
-                case["domain"]["W"] = float(gap)
-                source = "geometry_measured.H as W"
+        if drive == "stress" and not GEOMETRIES[case["geometry"]].drive_keys:
+            drive = "wall"
+        tries = [drive] if drive == "wall" else [drive, "wall"]
+        for k, used in enumerate(tries):
+            try:
+                solved = dem_solver_case(case, profile.path, material, used)
+            except CaseError:
+                continue
+            source = f"geometry_measured (drive {used})" + (
+                f"; {drive} keys missing" if k else "")
+            if notes:
+                source += "; " + "; ".join(notes)
+            return validate_case(solved, str(profile.path)), source
+        case = apply_calibration(case, material, str(profile.path))
+        gap = profile.measured.get("H")
+        if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
+            case["domain"]["r_outer"] = float(case["domain"]["r_inner"]) + float(gap)
+            source = "geometry_measured.H as r_outer - r_inner; drive from the case"
+        elif case["geometry"] == "vertical_chute" and isinstance(gap, int | float) and gap > 0:
+            case["domain"]["W"] = float(gap)
+            source = "geometry_measured.H as W"
     else:
         case = apply_calibration(case, material, str(profile.path))
     if notes:

@@ -16,11 +16,27 @@ not only v. Kernel-correlated bins hold about n_eff = span / (2 sqrt(pi) w) + 1 
 samples of n (calibration.independent_bins); the factor n_eff / n weights each case by its
 independent samples (and makes Phi roughly a chi^2, for the scan).
 
-theta = (A [, mu_s, b | mu_2, I_0] [, g_w per case and boundary]). The objective is scanned over
-A on a grid (others at their best values) and refined by a bounded minimisation (all free
-parameters: least squares). Errors: the n_eff / n factor only weights the cases; the
-kernel-correlated bins are accounted for by the sandwich (robust) covariance of the least-squares
-estimate,
+The drive (``InverseOptions.drive``, ``--inverse-drive``). DEM walls slip: the flowing layer
+takes up only part of the moving wall's speed (25-30 % is lost in the default campaign's runs),
+and NGF's wall conditions hold no slip, so a case solved at the measured wall speed reads the
+missing velocity as nonlocal spreading of the flow and returns a far smaller A (synthetic
+tables with 30 % slip: A = 0.31 for the true 0.55; the default campaign: 0.11 against the
+direct method's 0.49). With ``fitted`` (the default) each wall-driven case is solved at s times
+its measured wall drive, s (``drive_scale``, the flowing layer's share; 1 - s its slip) a
+nuisance parameter of that case fitted with A, and the fixed wall's slip, an additive v (the
+annulus: a rigid rotation, Omega r), is profiled out of each case's v residuals by weighted
+least squares; the shape of v and the log rate then decide A (synthetic slip 0.3: A within
+1 %, s = 0.70). ``wall`` / ``stress`` / ``near_wall`` solve each case as ``continuum solve
+--drive`` does (near_wall imposes the velocities of the bins nearest the walls, which the
+kernel smooths: biased high, 0.65 for the true 0.55).
+
+theta = (A [, mu_s, b | mu_2, I_0] [, g_w per case and boundary] [, log s per wall-driven case
+with drive ``fitted``]). The objective is scanned over
+A on a grid (others at their best values) and refined by a bounded minimisation, then (fitted
+drives or several free parameters) by least squares of all of theta, the drives' columns of the
+Jacobian sparse (a case's s enters only its own residuals). Errors: the n_eff / n factor only
+weights the cases; the kernel-correlated bins are accounted for by the sandwich (robust)
+covariance of the least-squares estimate,
 
     cov(theta) = (J^T J)^-1 J^T C J (J^T J)^-1,
 
@@ -46,6 +62,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
+from continuum.__main__ import (
+    INVERSE_DRIVES,
+    VELOCITY_DRIVE,
+    near_wall_drive,
+    near_wall_shift,
+)
 from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case
@@ -64,6 +86,11 @@ class InverseOptions:
     nodes: int = 401
     wall_margin: float = 2.0  # kernel widths
     rate_floor: float = 1.0  # times the median shear-rate error of a case
+    # what drives each solved case: "fitted" (the flowing layer's drive and the fixed wall's
+    # slip fitted per case, so that wall slip, which NGF's wall conditions do not hold, is not
+    # read as nonlocality) or one of continuum.__main__.DRIVES (docs/calibration.md, "Drive")
+    drive: str = "fitted"
+    drive_scale_bounds: tuple[float, float] = (0.02, 1.5)  # fitted drive / measured wall drive
 
 
 def _independent(n: int, span: float, width: float) -> float:
@@ -81,9 +108,15 @@ class CaseData:
     corr: np.ndarray  # correlation of the error-weighted residuals [v; ln rate] (2n x 2n)
     correlation: str  # what corr is (continuum.noise_correlation)
     loading_source: str = ""
+    drive_scale: float = 1.0  # drive "fitted": the solved drive / the measured wall drive
+    shift: float = 0.0  # drive "fitted": the fixed wall's slip (v, or Omega for the annulus)
+    drive_key: str | None = None  # the loading key scaled by drive_scale (None: no wall drive)
 
 
 def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
+    if opts.drive not in INVERSE_DRIVES:
+        raise InverseFitError(f"--inverse-drive {opts.drive!r}: must be one of "
+                              f"{', '.join(INVERSE_DRIVES)}")
     needed = ("v", "gamma_dot")
     for name in needed:
         if name not in profile.values:
@@ -109,7 +142,9 @@ def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
                               f"must be one of {', '.join(NOISE_MODELS)}")
     corr, what = velocity_rate_correlation(x, profile.kernel, profile.width, profile.noise_model,
                                            rate_sign(profile, used), profile.polar)
-    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), corr, what)
+    drive_key = VELOCITY_DRIVE.get(profile.geometry) if opts.drive == "fitted" else None
+    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), corr, what,
+                    drive_key=drive_key)
 
 
 def rate_sign(profile: FieldProfile, used: np.ndarray) -> np.ndarray:
@@ -152,7 +187,11 @@ class Problem:
 
     def case_residuals(self, data: CaseData, values: dict) -> np.ndarray:
         prof = data.profile
-        case, source = solver_case(prof, self.material(values))
+        drive = "wall" if self.opts.drive == "fitted" else self.opts.drive
+        case, source = solver_case(prof, self.material(values), drive)
+        if data.drive_key and data.drive_key in case["loading"]:
+            case["loading"][data.drive_key] *= data.drive_scale
+            source += "; drive and fixed-wall slip fitted"
         data.loading_source = source
         for boundary in GEOMETRIES[case["geometry"]].boundaries:
             key = f"g_w:{prof.name}:{boundary}"
@@ -161,6 +200,9 @@ class Problem:
         x_bins = prof.x[data.used]
         try:
             table = solve(case, "nonlocal", self.opts.nodes).table
+            if "(drive near_wall)" in source:  # v of the fixed wall(s): the DEM's near-wall v
+                near_wall_shift(table, case["geometry"], prof.coordinate, prof.measured,
+                                prof.path.with_suffix(".json"))
             x = table[prof.coordinate].to_numpy()
             v_m = gaussian_smooth(x, table["v"].to_numpy(), x_bins, prof.width)
             rate_m = gaussian_smooth(x, table["gamma_dot"].to_numpy(), x_bins, prof.width)
@@ -169,6 +211,13 @@ class Problem:
             rate_m = np.zeros_like(x_bins)
         self.evaluations += 1
         v, v_err = prof.values["v"][data.used], prof.errors["v"][data.used]
+        if self.opts.drive == "fitted":
+            # the fixed wall's slip: v + c (the annulus: a rigid rotation, v + c r), c by
+            # weighted least squares -- linear, so profiled out exactly
+            basis = x_bins if prof.geometry == "annular_shear" else np.ones_like(x_bins)
+            w = 1.0 / v_err**2
+            data.shift = float(np.sum(w * basis * (v - v_m)) / np.sum(w * basis**2))
+            v_m = v_m + data.shift * basis
         rate = prof.values["gamma_dot"][data.used]
         rate_err = prof.errors["gamma_dot"][data.used]
         f = data.floor
@@ -176,6 +225,69 @@ class Problem:
         r_l = (np.log(np.maximum(rate_m, f)) - np.log(np.maximum(rate, f))) / (
             rate_err / np.maximum(rate, f))
         return data.scale * np.concatenate([r_v, r_l])
+
+    def initial_drive_scales(self) -> None:
+        """Drive "fitted": start each wall-driven case at the drive its near-wall DEM velocities
+        give (continuum.__main__.near_wall_drive) over the measured wall drive, else at 1."""
+        for data in self.cases:
+            if not data.drive_key:
+                continue
+            measured = data.profile.measured
+            try:
+                near = near_wall_drive(data.profile.geometry, measured,
+                                       data.profile.path.with_suffix(".json"))
+                wall = float(measured[data.drive_key])
+                data.drive_scale = float(np.clip(near / wall, *self.opts.drive_scale_bounds))
+            except (CaseError, KeyError, TypeError, ZeroDivisionError):
+                data.drive_scale = 1.0
+
+    def joint_fit(self, theta, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+        """Least squares of the free parameters and, with drive "fitted", of every wall-driven
+        case's log drive scale (a case's scale enters only its own residuals: a sparse
+        Jacobian, differenced in two groups)."""
+        driven = [c for c in self.cases if c.drive_key]
+        n = len(self.free)
+        rows = [2 * int(c.used.sum()) for c in self.cases]
+        sparsity = np.zeros((sum(rows), n + len(driven)), dtype=int)
+        sparsity[:, :n] = 1
+        start = np.cumsum([0, *rows])
+        for j, data in enumerate(driven):
+            k = self.cases.index(data)
+            sparsity[start[k]:start[k + 1], n + j] = 1
+
+        def residuals(full):
+            for data, log_s in zip(driven, full[n:], strict=True):
+                data.drive_scale = math.exp(log_s)
+            return self.residuals(full[:n])
+
+        s_low, s_high = (math.log(v) for v in self.opts.drive_scale_bounds)
+        x0 = np.concatenate([np.clip(theta, lower + 1e-12, upper - 1e-12),
+                             [math.log(c.drive_scale) for c in driven]])
+        result = least_squares(residuals, x0, jac_sparsity=sparsity if driven else None,
+                               bounds=(np.concatenate([lower, [s_low] * len(driven)]),
+                                       np.concatenate([upper, [s_high] * len(driven)])),
+                               x_scale="jac", diff_step=1e-4)
+        residuals(result.x)
+        return result.x[:n], result.jac.toarray() if hasattr(result.jac, "toarray") \
+            else np.asarray(result.jac)
+
+    def drive_jacobian(self, theta, r0: np.ndarray) -> list[np.ndarray]:
+        """Columns d residuals / d log s of the fitted drive scales (forward differences)."""
+        values = self.values(theta)
+        columns = []
+        for k, data in enumerate(self.cases):
+            if not data.drive_key:
+                continue
+            kept, step = data.drive_scale, 1e-4
+            data.drive_scale = kept * math.exp(step)
+            column = np.zeros_like(r0)
+            start = sum(2 * int(c.used.sum()) for c in self.cases[:k])
+            block = self.case_residuals(data, values)
+            column[start:start + block.size] = (block - r0[start:start + block.size]) / step
+            data.drive_scale = kept
+            self.case_residuals(data, values)  # restore the case's shift
+            columns.append(column)
+        return columns
 
     def values(self, theta) -> dict:
         return dict(self.params) | dict(zip(self.free, map(float, theta), strict=True))
@@ -205,6 +317,22 @@ def _bounds(free: list[str], params: dict, law: str, opts: InverseOptions, cases
             lower.append(1e-4)
             upper.append(10.0)
     return np.array(lower), np.array(upper)
+
+
+def refine(problem: Problem, grid: np.ndarray, phi: np.ndarray, others: list, lower, upper):
+    """The minimum of the objective from its scan ``phi`` over ``grid``: bounded minimisation of
+    A between the scan's neighbours of its smallest value (A alone), or least squares of all
+    free parameters from there."""
+    k = int(np.argmin(phi))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    if len(problem.free) == 1:
+        best = minimize_scalar(lambda a: problem.objective([a]), bounds=(lo, hi),
+                               method="bounded", options={"xatol": 1e-6 * grid[k]})
+        return np.array([best.x])
+    x0 = np.clip([grid[k], *others], lower + 1e-12, upper - 1e-12)
+    result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
+                           diff_step=1e-4)
+    return result.x
 
 
 def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra=(),
@@ -242,18 +370,14 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     def scan(rest):
         return np.array([problem.objective([a, *rest]) for a in grid])
 
+    fitted_drive = any(c.drive_key for c in cases)
+    if fitted_drive:
+        problem.initial_drive_scales()
     phi = scan(others)
-    k = int(np.argmin(phi))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    if len(free) == 1:
-        best = minimize_scalar(lambda a: problem.objective([a]), bounds=(lo, hi),
-                               method="bounded", options={"xatol": 1e-6 * grid[k]})
-        theta = np.array([best.x])
-    else:
-        x0 = np.clip([grid[k], *others], lower + 1e-12, upper - 1e-12)
-        result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
-                               diff_step=1e-4)
-        theta = result.x
+    theta = refine(problem, grid, phi, others, lower, upper)
+    if fitted_drive:  # A (and the others) jointly with the drives, from the scan's minimum
+        theta, _ = problem.joint_fit(theta, lower, upper)
+    if fitted_drive or len(free) > 1:
         phi = scan(list(theta[1:]))  # the scan at the other parameters' best values
     A = float(theta[0])
     h = 0.01 * A
@@ -271,9 +395,13 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         trial[i] += step
         jac.append((problem.residuals(trial) - r0) / step)
     J = np.array(jac).T
+    drive_columns = problem.drive_jacobian(theta, r0) if fitted_drive else []
+    J_all = np.column_stack([J, *drive_columns]) if drive_columns else J
     try:
         gauss_newton = np.linalg.inv(J.T @ J)
-        cov = sandwich(J, cases)
+        # the sandwich over A, the other free parameters and the fitted drives: A's error
+        # marginal over the drives
+        cov = sandwich(J_all, cases)[:theta.size, :theta.size]
         error = math.sqrt(cov[0, 0]) if cov[0, 0] > 0 else math.inf
     except np.linalg.LinAlgError:
         gauss_newton, cov, error = None, None, math.inf
@@ -313,9 +441,14 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "cases": {c.profile.name: {"rate_floor": c.floor, "n_bins": int(c.used.sum()),
                                    "independent_fraction": c.scale**2,
                                    "noise_correlation": c.correlation,
-                                   "loading": c.loading_source} for c in cases},
+                                   "loading": c.loading_source}
+                  | ({"drive_scale": c.drive_scale, "slip_fraction": 1.0 - c.drive_scale}
+                     if c.drive_key else {})
+                  | ({"fixed_wall_slip": c.shift} if opts.drive == "fitted" else {})
+                  for c in cases},
         "bounds": list(opts.A_bounds),
         "solver_nodes": opts.nodes,
+        "drive": opts.drive,
         "evaluations": problem.evaluations,
         "informative_cases": [c.profile.name for c in informative],
     }
@@ -369,19 +502,23 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     problem = Problem([data], law, dict(params), free, opts)
     lower, upper = _bounds(free, params, law, opts, [data])
     x0 = np.clip(np.maximum(start, 1e-6), lower + 1e-12, upper - 1e-12)
-    result = least_squares(problem.residuals, x0, bounds=(lower, upper), x_scale="jac",
-                           diff_step=1e-4)
+    problem.initial_drive_scales()
+    theta, jac = problem.joint_fit(x0, lower, upper)  # with drive "fitted": the drive too
     try:
-        cov = sandwich(np.asarray(result.jac), [data])
-        errors = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        cov = sandwich(jac, [data])  # marginal over the fitted drive
+        errors = np.sqrt(np.maximum(np.diag(cov)[:len(free)], 0.0))
     except np.linalg.LinAlgError:
         errors = np.full(len(free), math.inf)
     out: dict = {}
     for k, boundary in enumerate(boundaries):
-        value = float(result.x[k])
+        value = float(theta[k])
         out[boundary] = {"value": value, "error": float(errors[k]),
                          "at_bound": bool(value <= lower[k] * 1.0001 + 1e-12
                                           or value >= upper[k] * 0.9999)}
-    out.update({"objective_min": float(2.0 * result.cost), "n_bins": int(data.used.sum()),
+    out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
                 "A": float(params["A"]), "rate_floor": data.floor})
+    if data.drive_key:
+        out["drive_scale"] = data.drive_scale
+    if opts.drive == "fitted":
+        out["fixed_wall_slip"] = data.shift
     return out

@@ -248,6 +248,15 @@ properties:
         $ref: "#/$defs/positive"
         default: 1.0
         description: "inverse fit: log-rate floor, in median shear-rate errors of a case"
+      inverse_drive:
+        type: string
+        enum: [fitted, wall, stress, near_wall]
+        default: fitted
+        description: >-
+          inverse fit: what drives each solved case (--inverse-drive): fitted (each
+          wall-driven case's drive and its fixed wall's slip fitted with A, so that wall slip
+          is not read as nonlocality), or as `continuum solve --drive`: the measured wall
+          speed, the measured wall shear stress, the DEM's near-wall velocities
       kinematic_g:
         type: boolean
         default: true
