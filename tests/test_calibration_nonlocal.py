@@ -116,14 +116,15 @@ def test_inverse_error_is_the_sandwich_of_the_kernel_correlated_residuals(tmp_pa
     """A's error is (J^T J)^-1 J^T C J (J^T J)^-1 with C the residuals' kernel correlation:
     recomputed here from the fit's cases; with C = identity it would be the Gauss-Newton error
     of independent bins, smaller; and a table that declares the coarse graining's derivative
-    noise model (gamma_dot = |dv/dq|, the default) gets v-rate cross-correlations."""
+    noise model (gamma_dot = |dv/dq|, the default) gets v-rate cross-correlations. Driven by the
+    measured wall speeds (A the only parameter: with the drives fitted, their columns join J)."""
     from continuum.xi_inverse import InverseOptions, Problem, prepare_case, sandwich
 
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     paths = tables(tmp_path, np.random.default_rng(11), cases=(ANNULAR, GRAVITY))
     profiles = [read_field_profile(p) for p in paths]
-    fit = fit_inverse(profiles, "linear", params)
-    opts = InverseOptions()
+    opts = InverseOptions(drive="wall")
+    fit = fit_inverse(profiles, "linear", params, opts=opts)
     cases = [prepare_case(p, opts) for p in profiles]
     problem = Problem(cases, "linear", dict(params), ["A"], opts)
     a = fit["value"]
@@ -170,7 +171,7 @@ def test_inverse_fit_solves_the_case_of_the_solve_stage(tmp_path):
     assert profile.mean_phi() == pytest.approx(0.8)
     inverse_case, source = solver_case(profile, material)
     solve_case = dem_solver_case(load_case(tmp_path / "case.yaml"), path, material)
-    assert inverse_case == solve_case and source == "geometry_measured"
+    assert inverse_case == solve_case and source == "geometry_measured (drive wall)"
     assert inverse_case["material"]["phi"] == 0.77 and inverse_case["domain"]["H"] == 29.5
     out = tmp_path / "solved.csv"
     done = subprocess.run([sys.executable, "-m", "continuum", "solve", str(tmp_path / "case.yaml"),
