@@ -78,8 +78,15 @@ def _common(p: argparse.ArgumentParser) -> None:
                      f"contact force (default {foreign.DEFAULT_FORCE_TOLERANCE:g})")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse errors (unknown option, bad choice, ...) as one line on stderr, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"coarsegrain: error: {self.prog}: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m coarsegrain", description=__doc__)
+    parser = _OneLineParser(prog="python -m coarsegrain", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("profile", help="field table (fields.csv + fields.json) from DEM dumps")
     _common(p)

@@ -1,13 +1,13 @@
 """Command line of the continuum stage: ``python -m continuum <subcommand> ...``.
 
-One small pair of functions per subcommand: ``add_<name>_arguments(parser)`` and
-``run_<name>(args) -> int``. ``solve`` is here; the subcommands of the other modules are registered
-by each module's ``register_cli(subparsers)`` (it adds its subparser(s) and sets ``func`` with
-``parser.set_defaults(func=...)``): ``calibrate`` (:mod:`continuum.calibration`), ``compare`` and
-``summarize`` (:mod:`continuum.compare`), ``hstop`` and ``evolve`` (:mod:`continuum.cli_dynamic`),
-listed in :data:`SUBCOMMANDS`. Only the module of the subcommand given is imported (``--help``
-imports neither scipy nor pandas). Every error on bad input is one line on stderr and exit
-status 2.
+One pair of functions per subcommand: ``add_<name>_arguments(parser)``, here, and
+``run_<name>(args) -> int`` in the module that does the work (:data:`SUBCOMMANDS`): ``solve``
+here, ``calibrate`` in :mod:`continuum.calibration`, ``compare`` and ``summarize`` in
+:mod:`continuum.compare`, ``hstop`` and ``evolve`` in :mod:`continuum.cli_dynamic`. The parsers
+import only light modules (:mod:`continuum.options`, the case contract) and check what can be
+checked without the work (input files present, numbers in range), so that ``--help`` and bad
+arguments cost no numpy, scipy or pandas import; the module of the subcommand is imported when
+it runs. Every error on bad input is one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -15,31 +15,75 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 import sys
 from pathlib import Path
 
+from continuum.options import DEFAULT_NODES, FORMS, LAWS, METHODS, MODELS
 from granular_case.case import GEOMETRIES, CaseError, load_case, validate_case
 
 _CALIBRATION_KEYS = ("mu_s", "b", "mu_2", "I_0", "A")
 
 
+# --- checks of argument values (argparse types: a bad value is argparse's one-line error) ------
+
+def input_file(value: str) -> str:
+    """An input file that exists."""
+    if not Path(value).is_file():
+        raise argparse.ArgumentTypeError(f"{value}: no such file")
+    return value
+
+
+def _at_least(low: int):
+    def check(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r}: not an integer") from None
+        if number < low:
+            raise argparse.ArgumentTypeError(f"{number}: must be >= {low}")
+        return number
+
+    check.__name__ = f"integer >= {low}"
+    return check
+
+
+def _above(low: float = 0.0, closed: bool = False, allow_inf: bool = False):
+    """A float > low (>= low with ``closed``), finite unless ``allow_inf``."""
+    def check(value: str) -> float:
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r}: not a number") from None
+        if not ((number >= low if closed else number > low)
+                and (allow_inf or math.isfinite(number))):
+            raise argparse.ArgumentTypeError(f"{number:g}: must be {'>=' if closed else '>'} "
+                                             f"{low:g}")
+        return number
+
+    check.__name__ = "number"
+    return check
+
+
+NODES = _at_least(3)
+
+
 # --- solve -------------------------------------------------------------------------------------
 
 def add_solve_arguments(parser: argparse.ArgumentParser) -> None:
-    from continuum.steady import DEFAULT_NODES, MODELS
-
-    parser.add_argument("case", help="case YAML file")
+    parser.add_argument("case", type=input_file, help="case YAML file")
     parser.add_argument("-o", "--out", required=True,
                         help="profile CSV (a JSON of the same stem beside)")
     parser.add_argument("--model", choices=MODELS, default="nonlocal")
-    parser.add_argument("--nodes", type=int, default=DEFAULT_NODES, help="grid nodes (>= 3)")
-    parser.add_argument("--calibration", help="calibration JSON overriding mu_s, b | mu_2, I_0, A")
-    parser.add_argument("--dem-fields", help="DEM field table whose JSON gives geometry_measured")
+    parser.add_argument("--nodes", type=NODES, default=DEFAULT_NODES, help="grid nodes (>= 3)")
+    parser.add_argument("--calibration", type=input_file,
+                        help="calibration JSON overriding mu_s, b | mu_2, I_0, A")
+    parser.add_argument("--dem-fields", type=input_file,
+                        help="DEM field table whose JSON gives geometry_measured")
     parser.add_argument("--drive", choices=DRIVES, default="wall",
                         help="with --dem-fields: drive by the measured wall speed (wall), the "
                         "measured wall shear stress (stress) or the near-wall DEM velocities "
                         "(near_wall)")
-    parser.set_defaults(func=run_solve)
 
 
 def _read_json(path: str | Path, what: str) -> dict:
@@ -173,16 +217,16 @@ def near_wall_shift(table, geometry: str, coordinate: str, measured: dict,
 
 
 def run_solve(args: argparse.Namespace) -> int:
-    from continuum.steady import solve
-
+    if args.drive != "wall" and not args.dem_fields:
+        raise CaseError(f"--drive {args.drive}: needs --dem-fields (the measured drive)")
     case = load_case(args.case)
     if args.calibration:
         case = apply_calibration(case, _read_json(args.calibration, "calibration"),
                                  args.calibration)
-    if args.drive != "wall" and not args.dem_fields:
-        raise CaseError(f"--drive {args.drive}: needs --dem-fields (the measured drive)")
     if args.dem_fields:
         case = apply_dem_geometry(case, args.dem_fields, args.drive)
+    from continuum.steady import solve  # (numpy, scipy, pandas: once the input is read)
+
     profile = solve(case, model=args.model, nodes=args.nodes)
     if args.calibration:
         profile.meta["model"]["calibration"] = str(args.calibration)
@@ -203,6 +247,92 @@ def run_solve(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- calibrate, compare, summarize, hstop, evolve: their arguments -----------------------------
+
+def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("fields", nargs="+", type=input_file,
+                        help="fields.csv of each run (fields.json beside)")
+    parser.add_argument("-o", "--out", required=True,
+                        help="calibration JSON (xi.csv of the direct extraction beside it)")
+    parser.add_argument("--law", choices=tuple(LAWS), default="linear")
+    parser.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
+                        help="fix a parameter (mu_s, b | mu_2, I_0; A: then A is not fitted); "
+                        "repeatable")
+    parser.add_argument("--wall-margin", type=float, default=5.0,
+                        help="local law: bins closer than this to a wall are left out (d)")
+    parser.add_argument("--method", choices=METHODS, default="both",
+                        help="how A is measured (default both, A from the inverse fit)")
+    parser.add_argument("--local-cases", nargs="+", metavar="NAME",
+                        help="cases whose bulk feeds the local law (default: plane_shear ones)")
+    parser.add_argument("--nonlocal-cases", nargs="+", metavar="NAME",
+                        help="cases that feed A (default: all, if any is not plane_shear)")
+    parser.add_argument("--inverse-free", nargs="+", default=[], metavar="PARAM",
+                        help="law parameters also fitted by the inverse fit (e.g. mu_s b)")
+    parser.add_argument("--fit-wall-fluidity", nargs="+", default=[], metavar="BOUNDARY",
+                        help="fit a wall fluidity g_w (fluidity_bc {value: g_w}) at these "
+                        "boundaries of each nonlocal case in the inverse fit")
+    parser.add_argument("--xi-window", type=float, default=3.0,
+                        help="direct: half-width of the local fits (kernel widths)")
+    parser.add_argument("--xi-wall-margin", type=float, default=2.0,
+                        help="nonlocal: bins closer to a wall are masked (kernel widths)")
+    parser.add_argument("--xi-significance", type=float, default=2.0,
+                        help="direct: standard errors by which lap g, g - g_loc and "
+                        "mu - mu_s must differ from 0")
+    parser.add_argument("--A-bounds", type=float, nargs=2, default=[0.02, 3.0],
+                        metavar=("LOW", "HIGH"), help="inverse: search interval of A")
+    parser.add_argument("--rate-floor", type=float, default=1.0,
+                        help="inverse: log-rate floor, in median shear-rate errors")
+    parser.add_argument("--no-kinematic-g", action="store_true",
+                        help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
+                        "where the shear rate is not resolved")
+    parser.add_argument("--bootstrap", type=_at_least(0), default=0, metavar="N",
+                        help="parametric bootstrap with N replicates of the tables: the "
+                        "spread of mu_s, b, A, nu, g_w beside the reported errors")
+    parser.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED")
+
+
+def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dem", required=True, type=input_file,
+                        help="DEM fields.csv (fields.json beside)")
+    parser.add_argument("--model", action="append", required=True, metavar="NAME=PROFILE.csv",
+                        help="a continuum profile to compare; repeatable")
+    parser.add_argument("--out", required=True, help="comparison JSON")
+
+
+def add_summarize_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("comparisons", nargs="+", type=input_file,
+                        help="comparison.json of each case")
+    parser.add_argument("--out", required=True, help="summary JSON")
+
+
+def add_hstop_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("case", type=input_file, help="case YAML file (geometry inclined_chute)")
+    parser.add_argument("--theta-deg", type=float, nargs="+",
+                        help="slope angle(s) in degrees instead of the case's domain.theta_deg")
+    parser.add_argument("--nodes", type=NODES, default=401,
+                        help="grid nodes of the eigenproblem")
+
+
+def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("case", type=input_file, help="case YAML file")
+    parser.add_argument("-o", "--out", required=True,
+                        help="profile CSV (a JSON of the same stem beside)")
+    parser.add_argument("--form", choices=FORMS, default="kh2015")
+    parser.add_argument("--t-end", type=_above(allow_inf=True), default=math.inf,
+                        help="final time (default: run until the steady state is reached)")
+    parser.add_argument("--t0", type=_above(), default=1.0, help="the model's time scale t0")
+    parser.add_argument("--dt", type=_above(), default=1e-2,
+                        help="first time step (units of t0)")
+    parser.add_argument("--growth", type=_above(1.0, closed=True), default=1.5,
+                        help="step growth factor (>= 1)")
+    parser.add_argument("--tol", type=_above(), default=1e-13,
+                        help="steady residual tolerance")
+    parser.add_argument("--max-steps", type=_at_least(1), default=2000)
+    parser.add_argument("--g0", choices=("gloc", "steady"), default="gloc",
+                        help="initial fluidity: g_loc, or the steady nonlocal solution")
+    parser.add_argument("--nodes", type=NODES, default=DEFAULT_NODES, help="grid nodes (>= 3)")
+
+
 # --- entry point -------------------------------------------------------------------------------
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -212,49 +342,40 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message}\n")
 
 
-# subcommand -> (module whose register_cli adds it, None: solve here; its one-line help)
+# subcommand -> (its one-line help, the module of its run_<name>: None for this one)
 SUBCOMMANDS = {
-    "solve": (None, "steady continuum profile of a case"),
-    "calibrate": ("continuum.calibration", "fit the local law mu(I) on plane-shear bulk and the "
-                  "nonlocal amplitude A on tables of any geometry"),
-    "compare": ("continuum.compare", "error of continuum profiles against DEM"),
-    "summarize": ("continuum.compare", "collect comparison JSONs into a summary"),
-    "hstop": ("continuum.cli_dynamic", "stopping height H_stop of an inclined_chute case"),
-    "evolve": ("continuum.cli_dynamic", "dynamic fluidity of a case, profile at the end"),
+    "solve": ("steady continuum profile of a case", None),
+    "calibrate": ("fit the local law mu(I) on plane-shear bulk and the nonlocal amplitude A on "
+                  "tables of any geometry", "continuum.calibration"),
+    "compare": ("error of continuum profiles against DEM", "continuum.compare"),
+    "summarize": ("collect comparison JSONs into a summary", "continuum.compare"),
+    "hstop": ("stopping height H_stop of an inclined_chute case", "continuum.cli_dynamic"),
+    "evolve": ("dynamic fluidity of a case, profile at the end", "continuum.cli_dynamic"),
 }
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser with every subcommand registered (``command`` None), or with only the module of
-    ``command`` imported and registered, the others listed by name and help (:data:`SUBCOMMANDS`;
-    ``""``: none imported)."""
-    import importlib
-
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every subcommand (light: imports no numpy, scipy or pandas)."""
     parser = _OneLineParser(prog="python -m continuum", description=__doc__.split("\n")[0])
     subparsers = parser.add_subparsers(dest="command", required=True)
-    wanted = SUBCOMMANDS.get(command, ("",))[0] if command is not None else None
-    for name, (module, help_) in SUBCOMMANDS.items():
-        if command is not None and module != wanted:
-            subparsers.add_parser(name, help=help_)  # listed only
-        elif module is None:
-            add_solve_arguments(subparsers.add_parser(name, help=help_))
-        elif name not in subparsers.choices:  # the module adds all of its subcommands
-            importlib.import_module(module).register_cli(subparsers)
+    for name, (help_, _) in SUBCOMMANDS.items():
+        globals()[f"add_{name}_arguments"](subparsers.add_parser(name, help=help_))
     return parser
 
 
-def _command(argv: list[str]) -> str | None:
-    """The subcommand named in ``argv`` (its first word that is not an option), if it is one."""
-    first = next((a for a in argv if not a.startswith("-")), None)
-    return first if first in SUBCOMMANDS else None
+def runner(command: str):
+    """``run_<command>`` of the subcommand's module, imported now."""
+    import importlib
+
+    module = SUBCOMMANDS[command][1]
+    where = sys.modules[__name__] if module is None else importlib.import_module(module)
+    return getattr(where, f"run_{command}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    command = _command(argv)
-    args = build_parser(command or "").parse_args(argv)
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     try:
-        return args.func(args)
+        return runner(args.command)(args)
     except (CaseError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -43,6 +43,7 @@ from continuum.calibration_synthetic import correlated_noise
 from continuum.case import GEOMETRIES, CaseError, validate_case
 from continuum.field_profiles import FieldTableError, read_field_profile
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
+from continuum.options import LAWS, METHODS, NOT_FITTED
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
 from continuum.xi_direct import (
     DirectExtractionError,
@@ -64,9 +65,6 @@ class CalibrationError(ValueError):
     """Bad input to the calibration (file, key or value named in the message)."""
 
 
-LAWS: dict[str, tuple[str, ...]] = {"linear": ("mu_s", "b"), "jop": ("mu_s", "mu_2", "I_0")}
-NOT_FITTED = ("A",)  # --fix keys beside the law's (A: measured by the nonlocal step)
-METHODS = ("direct", "inverse", "both")
 KINEMATIC_REASON = "kinematic g"  # xi.csv reason of a point whose g is F(phi) delta_v / d
 METHOD = (
     "effective-variance weighted least squares (errors in mu and I) on per-run bulk means; "
@@ -882,7 +880,7 @@ def write_calibration(calibration: dict, path: str | Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# command line (plugged into ``python -m continuum`` by continuum.__main__.PLUGIN_MODULES)
+# command line: run_calibrate (its arguments: continuum.__main__)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -921,48 +919,3 @@ def run_calibrate(args: argparse.Namespace) -> int:
               "failed) std / reported error: " + ", ".join(
                   f"{k} {boot[k]:.3g}/{boot['reported'][k]:.3g}" for k in boot["ratio"]))
     return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add the ``calibrate`` subcommand."""
-    parser = subparsers.add_parser("calibrate", help="fit the local law mu(I) on plane-shear "
-                                   "bulk and the nonlocal amplitude A on tables of any geometry")
-    parser.add_argument("fields", nargs="+", help="fields.csv of each run (fields.json beside)")
-    parser.add_argument("-o", "--out", required=True,
-                        help="calibration JSON (xi.csv of the direct extraction beside it)")
-    parser.add_argument("--law", choices=tuple(LAWS), default="linear")
-    parser.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
-                        help="fix a parameter (mu_s, b | mu_2, I_0; A: then A is not fitted); "
-                        "repeatable")
-    parser.add_argument("--wall-margin", type=float, default=5.0,
-                        help="local law: bins closer than this to a wall are left out (d)")
-    parser.add_argument("--method", choices=METHODS, default="both",
-                        help="how A is measured (default both, A from the inverse fit)")
-    parser.add_argument("--local-cases", nargs="+", metavar="NAME",
-                        help="cases whose bulk feeds the local law (default: plane_shear ones)")
-    parser.add_argument("--nonlocal-cases", nargs="+", metavar="NAME",
-                        help="cases that feed A (default: all, if any is not plane_shear)")
-    parser.add_argument("--inverse-free", nargs="+", default=[], metavar="PARAM",
-                        help="law parameters also fitted by the inverse fit (e.g. mu_s b)")
-    parser.add_argument("--fit-wall-fluidity", nargs="+", default=[], metavar="BOUNDARY",
-                        help="fit a wall fluidity g_w (fluidity_bc {value: g_w}) at these "
-                        "boundaries of each nonlocal case in the inverse fit")
-    parser.add_argument("--xi-window", type=float, default=3.0,
-                        help="direct: half-width of the local fits (kernel widths)")
-    parser.add_argument("--xi-wall-margin", type=float, default=2.0,
-                        help="nonlocal: bins closer to a wall are masked (kernel widths)")
-    parser.add_argument("--xi-significance", type=float, default=2.0,
-                        help="direct: standard errors by which lap g, g - g_loc and "
-                        "mu - mu_s must differ from 0")
-    parser.add_argument("--A-bounds", type=float, nargs=2, default=[0.02, 3.0],
-                        metavar=("LOW", "HIGH"), help="inverse: search interval of A")
-    parser.add_argument("--rate-floor", type=float, default=1.0,
-                        help="inverse: log-rate floor, in median shear-rate errors")
-    parser.add_argument("--no-kinematic-g", action="store_true",
-                        help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
-                        "where the shear rate is not resolved")
-    parser.add_argument("--bootstrap", type=int, default=0, metavar="N",
-                        help="parametric bootstrap with N replicates of the tables: the "
-                        "spread of mu_s, b, A, nu, g_w beside the reported errors")
-    parser.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED")
-    parser.set_defaults(func=run_calibrate)

@@ -1,4 +1,5 @@
-"""Subcommands ``hstop`` and ``evolve`` (plugged into ``python -m continuum`` by register_cli).
+"""Subcommands ``hstop`` and ``evolve`` of ``python -m continuum`` (their arguments and checks:
+:mod:`continuum.__main__`).
 
     python -m continuum hstop CASE.yaml [--theta-deg T ...] [--nodes N]
     python -m continuum evolve CASE.yaml --out profile.csv [--form kh2015|steady_ngf]
@@ -20,44 +21,15 @@ import math
 
 import numpy as np
 
-from continuum.dynamic import FORMS, relax, setup_from_case
+from continuum.dynamic import relax, setup_from_case
 from continuum.hstop import hstop_analytic_bc, hstop_case, hstop_numeric
-from continuum.steady import DEFAULT_NODES, UNITS, Profile, _State, _table, solve
+from continuum.steady import UNITS, Profile, _State, _table, solve
 from granular_case.case import CaseError, load_case
-
-
-def register_cli(subparsers) -> None:
-    hstop = subparsers.add_parser("hstop", help="stopping height H_stop of an inclined_chute case")
-    hstop.add_argument("case", help="case YAML file (geometry inclined_chute)")
-    hstop.add_argument("--theta-deg", type=float, nargs="+",
-                       help="slope angle(s) in degrees instead of the case's domain.theta_deg")
-    hstop.add_argument("--nodes", type=int, default=401, help="grid nodes of the eigenproblem")
-    hstop.set_defaults(func=run_hstop)
-
-    evolve = subparsers.add_parser("evolve", help="dynamic fluidity of a case, profile at the end")
-    evolve.add_argument("case", help="case YAML file")
-    evolve.add_argument("-o", "--out", required=True,
-                        help="profile CSV (a JSON of the same stem beside)")
-    evolve.add_argument("--form", choices=FORMS, default="kh2015")
-    evolve.add_argument("--t-end", type=float, default=math.inf,
-                        help="final time (default: run until the steady state is reached)")
-    evolve.add_argument("--t0", type=float, default=1.0, help="the model's time scale t0")
-    evolve.add_argument("--dt", type=float, default=1e-2, help="first time step (units of t0)")
-    evolve.add_argument("--growth", type=float, default=1.5, help="step growth factor (>= 1)")
-    evolve.add_argument("--tol", type=float, default=1e-13, help="steady residual tolerance")
-    evolve.add_argument("--max-steps", type=int, default=2000)
-    evolve.add_argument("--g0", choices=("gloc", "steady"), default="gloc",
-                        help="initial fluidity: g_loc, or the steady nonlocal solution")
-    evolve.add_argument("--nodes", type=int, default=DEFAULT_NODES, help="grid nodes (>= 3)")
-    evolve.set_defaults(func=run_evolve)
-
 
 # --- hstop -------------------------------------------------------------------------------------
 
 def run_hstop(args: argparse.Namespace) -> int:
     case = load_case(args.case)
-    if args.nodes < 3:
-        raise CaseError(f"--nodes = {args.nodes}: must be >= 3")
     hstop_case(case, args.nodes)  # checks geometry and material keys
     thetas = args.theta_deg or [float(case["domain"].get("theta_deg", math.nan))]
     for theta in thetas:
@@ -83,20 +55,10 @@ def run_hstop(args: argparse.Namespace) -> int:
 
 # --- evolve ------------------------------------------------------------------------------------
 
-def _positive(name: str, value: float, allow_inf: bool = False) -> None:
-    if not (value > 0 and (allow_inf or math.isfinite(value))):
-        raise CaseError(f"{name} = {value}: must be > 0")
-
-
 def run_evolve(args: argparse.Namespace) -> int:
+    """(--t-end, --t0, --dt, --tol > 0, --growth >= 1, --nodes >= 3, --max-steps >= 1: checked by
+    the parser)"""
     case = load_case(args.case)
-    _positive("--t-end", args.t_end, allow_inf=True)
-    for name in ("t0", "dt", "tol"):
-        _positive(f"--{name.replace('_', '-')}", getattr(args, name))
-    if not args.growth >= 1.0 or not math.isfinite(args.growth):
-        raise CaseError(f"--growth = {args.growth}: must be >= 1")
-    if args.nodes < 3 or args.max_steps < 1:
-        raise CaseError(f"--nodes = {args.nodes} (>= 3) / --max-steps = {args.max_steps} (>= 1)")
     steady = None
     wall_mu = None
     speed = None

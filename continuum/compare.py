@@ -262,7 +262,7 @@ def write_json(mapping: dict, path: str | Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# command line (registered in ``python -m continuum`` by continuum.__main__.build_parser)
+# command line: run_compare, run_summarize (their arguments: continuum.__main__)
 
 
 def run_compare(args: argparse.Namespace) -> int:
@@ -283,17 +283,3 @@ def run_summarize(args: argparse.Namespace) -> int:
     print(f"summarize: {len(summary['cases'])} cases, models {', '.join(summary['models'])} "
           f"-> {args.out}")
     return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add the ``compare`` and ``summarize`` subcommands."""
-    parser = subparsers.add_parser("compare", help="error of continuum profiles against DEM")
-    parser.add_argument("--dem", required=True, help="DEM fields.csv (fields.json beside)")
-    parser.add_argument("--model", action="append", required=True, metavar="NAME=PROFILE.csv",
-                        help="a continuum profile to compare; repeatable")
-    parser.add_argument("--out", required=True, help="comparison JSON")
-    parser.set_defaults(func=run_compare)
-    parser = subparsers.add_parser("summarize", help="collect comparison JSONs into a summary")
-    parser.add_argument("comparisons", nargs="+", help="comparison.json of each case")
-    parser.add_argument("--out", required=True, help="summary JSON")
-    parser.set_defaults(func=run_summarize)

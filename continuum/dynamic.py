@@ -38,11 +38,10 @@ import numpy as np
 
 from continuum.geometries import make_geometry
 from continuum.operators import BoundaryCondition, laplacian_bands, solve_screened_poisson
+from continuum.options import DEFAULT_NODES, FORMS
 from continuum.rheology import LinearLaw, Material, material_from_case
-from continuum.steady import DEFAULT_NODES, balance_walls, boundary_condition
+from continuum.steady import balance_walls, boundary_condition
 from granular_case.case import validate_case
-
-FORMS = ("kh2015", "steady_ngf")
 
 
 class DynamicError(ValueError):

@@ -24,11 +24,10 @@ from scipy.optimize import brentq
 
 from continuum.geometries import FlowGeometry, StressField, make_geometry
 from continuum.operators import NEUMANN, BoundaryCondition, solve_screened_poisson
+from continuum.options import DEFAULT_NODES, MODELS
 from continuum.rheology import JopLaw, Material, material_from_case
 from granular_case.case import CaseError, validate_case
 
-MODELS = ("nonlocal", "local", "plasticity")
-DEFAULT_NODES = 1001
 _YIELD_TOLERANCE = 1e-12  # relative: a node with mu >= mu_s (1 - tol) is yielded (plasticity)
 
 UNITS = ("the case's own consistent units: lengths as domain and material.d, density as "

@@ -27,7 +27,8 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"dem_inputs: error: {message}\n")
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``run`` and ``render`` (light: the case contract only)."""
     parser = _OneLineParser(prog="python -m dem_inputs", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="render and run one case (preparation, then shear)")
@@ -41,7 +42,11 @@ def main(argv: list[str] | None = None) -> int:
                      help="continue the run in --out from its last restart (killed runs)")
     run.add_argument("--extend-strain", type=float, default=None, metavar="S",
                      help="extend the run in --out by strain S (new frames appended)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         case = load_case(args.case)
         if args.command == "render":

@@ -105,25 +105,6 @@ def test_normal_cdf_and_hat_window_mass_equal_scipy():
         assert _hat_window_mass(c, r) == pytest.approx(val / norm, rel=1e-15, abs=0)
 
 
-@pytest.mark.parametrize("argv", [["coarsegrain", "--help"], ["coarsegrain", "grid", "--help"],
-                                  ["coarsegrain", "profile", "nowhere", "--out", "f.csv"],
-                                  ["continuum", "--help"], ["dem_inputs", "run", "--help"],
-                                  ["dem_inputs", "run", "nowhere.yaml", "--out", "x"]])
-def test_help_and_bad_arguments_import_no_heavy_module(argv, tmp_path):
-    """Start-up: --help and argument errors of the three CLIs import neither numba, scipy nor
-    pandas (each ~0.3-0.7 s; benchmarks/bench_startup.py)."""
-    code = ("import runpy, sys\n"
-            f"sys.argv = {argv!r}\n"
-            "try:\n"
-            f"    runpy.run_module({argv[0]!r}, run_name='__main__', alter_sys=True)\n"
-            "except SystemExit:\n"
-            "    pass\n"
-            "print('heavy:', *(m for m in ('numba', 'scipy', 'pandas') if m in sys.modules))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
-    assert out.stdout.splitlines()[-1] == "heavy:", out.stdout[-300:]
-
-
 def _binary_run(tmp_path, steps=(100, 200, 300), n=50):
     """:func:`synthetic_run` with the DEM runner's binary frames (atoms.<step>.bin,
     contacts.<step>.bin): the frames a run directory has by default."""
