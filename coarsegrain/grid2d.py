@@ -33,11 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+from . import deposit
 from .averaging import BlockSums, standard_error
 from .fields import from_grid_sums
 from .geometry import ProfileGeometry
 from .kernels import Kernel
-from .profile import checked_contact_rows
+from .profile import COMPILED_FROM, checked_contact_rows
 from .readers import ATOM_COLUMNS_REQUIRED, DumpError, Frame
 from .streams import FrameSeries
 
@@ -88,8 +89,10 @@ class GridDeposits:
 
 
 def grid_deposits(geometry: ProfileGeometry, dim: int, atoms: Frame,
-                  contacts: Frame | None) -> GridDeposits:
-    """The width-independent part of a frame's 2D kernel sums (:class:`GridDeposits`)."""
+                  contacts: Frame | None, use_compiled=None) -> GridDeposits:
+    """The width-independent part of a frame's 2D kernel sums (:class:`GridDeposits`);
+    ``use_compiled``: the contacts' id check by the compiled kernel (None: where numba is
+    installed) or numpy (:func:`.profile.checked_contact_rows`)."""
     atoms.require(ATOM_COLUMNS_REQUIRED)
     co = geometry.coords(dim)
     ax_y, ax_x = co.gradient_axis, co.flow_axis
@@ -110,16 +113,16 @@ def grid_deposits(geometry: ProfileGeometry, dim: int, atoms: Frame,
                          (mv[:, :, None] * v[:, None, :]).reshape(len(m), -1)])
     points = None
     if contacts is not None:
-        points = _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y)
+        points = _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y, use_compiled)
     scale = 1.0 if dim == 2 else 1.0 / float(atoms.lengths[3 - ax_x - ax_y])
     return GridDeposits(x_all[flow], y_all[flow], w, points, scale,
                         float(atoms.lengths[ax_x]), atoms.source, atoms.step)
 
 
-def _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y):
+def _contact_points(atoms, contacts, dim, x_all, y_all, ax_x, ax_y, use_compiled=None):
     """(x, y, weights) of the branches' GAUSS_POINTS-point Gauss-Legendre nodes: grain 1 at s = 0,
     grain 2 = grain 1 - d at s = 1; weights f_a d_b times the node's weight on [0, 1]."""
-    rows = checked_contact_rows(atoms, contacts)
+    rows = checked_contact_rows(atoms, contacts, use_compiled)
     d = np.stack([contacts.col("d" + a) for a in "xyz"[:dim]], axis=1)
     f = np.stack([contacts.col("f" + a) for a in "xyz"[:dim]], axis=1)
     fd = (f[:, :, None] * d[:, None, :]).reshape(len(d), -1)
@@ -302,6 +305,7 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
     if nchecks is None:  # as pipeline.coarse_grain_widths
         nchecks = 0 if manifest is not None else DEFAULT_CHECK_FRAMES
     checks = FrameChecks(dim, geo.flowing_type, nchecks, own.force_tolerance)
+    particle_frames = 0  # the contacts' id check compiled from COMPILED_FROM, as the profiles'
     for atoms, contacts in ReadProgress(atom_files, show_progress).track(frames):
         checks(atoms, contacts)  # the first frames: ids, branch vectors, force balance
         if accs is None:
@@ -314,7 +318,9 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
             xc = (np.arange(bins_x) + 0.5) * length / bins_x
             yc = lo + (np.arange(bins_y) + 0.5) * (hi - lo) / bins_y
             accs = [GridAccumulator(geo, k, dim, xc, yc) for k in kerns]
-        dep = grid_deposits(geo, dim, atoms, contacts)
+        particle_frames += len(atoms)
+        dep = grid_deposits(geo, dim, atoms, contacts,
+                            deposit.HAVE_NUMBA and particle_frames >= COMPILED_FROM)
         for acc in accs:
             acc.add_deposits(dep)
     if accs is None:
@@ -342,17 +348,17 @@ def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
     per (x, y) bin), and ``<stem>.json`` with the metadata."""
     from pathlib import Path
 
-    import pandas as pd
-
     from granular_case.io import atomic_write, write_json
+
+    from .pipeline import write_table_csv
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix == ".csv":
+    if out.suffix == ".csv":  # the field table's CSV format (x-major rows, %.10g, NaN empty)
         gx, gy = np.meshgrid(xc, yc, indexing="ij")
-        table = pd.DataFrame({axes[0]: gx.ravel(), axes[1]: gy.ravel(),
-                              **{k: v.ravel() for k, v in fields.items()}})
-        atomic_write(out, lambda f: table.to_csv(f, index=False, float_format="%.10g"))
+        table = {axes[0]: gx.ravel(), axes[1]: gy.ravel(),
+                 **{k: v.ravel() for k, v in fields.items()}}
+        atomic_write(out, lambda f: write_table_csv(f, table))
     else:
         if out.suffix not in GRID_SUFFIXES:
             raise DumpError(f"{out}: output must end in {' or '.join(GRID_SUFFIXES)}")

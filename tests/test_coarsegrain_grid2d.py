@@ -123,6 +123,12 @@ def test_cli_grid_npz_and_csv(tmp_path, capsys):
     assert main(["grid", str(run), "--bins-x", "8", "--bins-y", "10", "--out", str(csv)]) == 0
     table = pd.read_csv(csv)
     assert len(table) == 80 and {"x", "y", "rho", "vx", "syy", "p"} <= set(table.columns)
+    with np.load(out) as z:  # the CSV is byte for byte what the former pandas writer wrote
+        gx, gy = np.meshgrid(z["x"], z["y"], indexing="ij")
+        fields = {k: z[k].ravel() for k in z.files if k not in ("x", "y")}
+    old = pd.DataFrame({"x": gx.ravel(), "y": gy.ravel(), **fields})
+    assert list(table.columns) == list(old.columns)
+    assert csv.read_text() == old.to_csv(index=False, float_format="%.10g")
     capsys.readouterr()
     assert main(["grid", str(run), "--out", str(tmp_path / "g.txt")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
