@@ -41,7 +41,12 @@ from scipy.optimize import least_squares
 
 from continuum.calibration_synthetic import correlated_noise
 from continuum.case import GEOMETRIES, CaseError, validate_case
-from continuum.field_profiles import FieldTableError, read_field_profile
+from continuum.field_profiles import (
+    FieldTableError,
+    kernel_width,
+    read_field_profile,
+    read_table,
+)
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
 from continuum.options import LAWS, METHODS, NOT_FITTED
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
@@ -77,22 +82,9 @@ METHOD = (
 
 
 def read_field_table(path: str | Path) -> tuple[pd.DataFrame, dict]:
-    """Read ``fields.csv`` and the ``fields.json`` beside it (empty dict if there is none)."""
-    path = Path(path)
-    try:
-        table = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise CalibrationError(f"{path}: cannot read field table ({exc})") from None
-    meta_path = path.with_suffix(".json")
-    meta: dict = {}
-    if meta_path.exists():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise CalibrationError(f"{meta_path}: cannot read metadata ({exc})") from None
-        if not isinstance(meta, dict):
-            raise CalibrationError(f"{meta_path}: metadata must be a JSON object")
-    return table, meta
+    """Read ``fields.csv`` and the ``fields.json`` beside it (empty dict if there is none;
+    :func:`continuum.field_profiles.read_table`, CalibrationError naming the file)."""
+    return read_table(path, CalibrationError)
 
 
 def table_case(meta: dict, meta_path: Path) -> dict:
@@ -196,8 +188,7 @@ def bulk_point(path: str | Path, wall_margin: float = 5.0) -> BulkPoint:
             "need at least 2: use a smaller --wall-margin or a wider gap"
         )
     y_bulk = y[rows.index.to_numpy()]
-    width = meta.get("coarse_graining", {}).get("width")
-    width = float(width) * d if isinstance(width, int | float) else None
+    width = kernel_width(meta, d)
     n_eff = independent_bins(len(rows), float(y_bulk.max() - y_bulk.min()), width)
     mu, mu_err = _mean_and_error(rows["mu"].to_numpy(float),
                                  rows["mu_err"].to_numpy(float) if "mu_err" in rows else None,
@@ -825,9 +816,7 @@ def parametric_bootstrap(paths: Sequence[str | Path], reference: dict, replicate
         table, meta = read_field_table(path)
         case = table_case(meta, path.with_suffix(".json"))
         coord = GEOMETRIES[case["geometry"]].coordinate
-        width = (meta.get("coarse_graining") or {}).get("width")
-        d = float(case.get("material", {}).get("d", 1.0))
-        width = float(width) * d if isinstance(width, int | float) and width > 0 else None
+        width = kernel_width(meta, float(case.get("material", {}).get("d", 1.0)))
         originals.append((path, table, meta, coord, width))
     samples: dict[str, list[float]] = {}
     failures: list[str] = []

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,15 +79,57 @@ class FieldProfile:
         return float(np.mean(phi[inside])) if inside.any() else None
 
 
-def _number(meta: dict, keys: tuple[str, ...]):
+# --- the metadata of a field table (fields.json), read here once for every continuum module -----
+
+def meta_number(meta: Mapping, *keys: str) -> float | None:
+    """The finite number at ``meta[keys[0]][keys[1]]...``, else None (missing, not a number,
+    a bool, or not finite)."""
     node = meta
     for key in keys:
-        if not isinstance(node, dict) or key not in node:
+        if not isinstance(node, Mapping) or key not in node:
             return None
         node = node[key]
     if isinstance(node, bool) or not isinstance(node, int | float) or not math.isfinite(node):
         return None
     return float(node)
+
+
+def source_name(meta: Mapping) -> str:
+    """How the messages name a table: its case name, else 'field table'."""
+    case = meta.get("case") if isinstance(meta, Mapping) else None
+    name = case.get("name") if isinstance(case, Mapping) else None
+    return f"case '{name}'" if name else "field table"
+
+
+def grain_diameter(meta: Mapping) -> float:
+    """d: ``coarse_graining.grain_diameter`` (the flowing grains' mean), else the case's
+    ``material.d``, else 1 (the DEM's reduced unit)."""
+    d = meta_number(meta, "coarse_graining", "grain_diameter")
+    if d is None or not d > 0:
+        d = meta_number(meta, "case", "material", "d")
+    return 1.0 if d is None else d
+
+
+def kernel_width(meta: Mapping, d: float) -> float | None:
+    """The kernel width in the case's length units: ``coarse_graining.width`` (in grain
+    diameters) times the case's ``d``; None where fields.json has no width > 0."""
+    width = meta_number(meta, "coarse_graining", "width")
+    return width * d if width is not None and width > 0 else None
+
+
+def kernel_from_meta(meta: Mapping):
+    """The coarse-graining kernel of the table (coarsegrain.kernels), or None if fields.json does
+    not say which (``coarse_graining.kernel`` and ``.width``)."""
+    from coarsegrain.kernels import KERNELS, make_kernel
+
+    cg = meta.get("coarse_graining") or {}
+    name, width = cg.get("kernel"), cg.get("width")
+    if name is None or width is None:
+        return None
+    if name not in KERNELS or not isinstance(width, int | float) or not width > 0:
+        raise FieldTableError(f"{source_name(meta)}: coarse_graining kernel {name!r} width "
+                              f"{width!r}: need one of {', '.join(KERNELS)} and a width > 0")
+    return make_kernel(name, float(width))
 
 
 def walls_of(case: dict, measured: dict) -> tuple[float, float]:
@@ -120,23 +163,37 @@ def boundaries(meta: dict, q: np.ndarray | None = None) -> tuple[float, float, b
     return low, high, geometry != "inclined_chute"
 
 
+def read_table(path: str | Path, error: type[ValueError] = FieldTableError,
+               need_meta: bool = False) -> tuple[pd.DataFrame, dict]:
+    """Read ``fields.csv`` and the ``fields.json`` beside it (an empty dict if there is none,
+    unless ``need_meta``): one-line ``error`` naming the file that cannot be read."""
+    import json
+
+    path = Path(path)
+    try:
+        table = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read field table ({exc})") from None
+    meta_path = path.with_suffix(".json")
+    if not meta_path.exists():
+        if need_meta:
+            raise error(f"{meta_path}: missing (needed for the case and the kernel width)")
+        return table, {}
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise error(f"{meta_path}: cannot read metadata ({exc})") from None
+    if not isinstance(meta, dict):
+        raise error(f"{meta_path}: metadata must be a JSON object")
+    return table, meta
+
+
 def read_field_profile(path: str | Path) -> FieldProfile:
     """Read one field table for the nonlocal calibration (one-line errors naming the file)."""
     path = Path(path)
     meta_path = path.with_suffix(".json")
-    try:
-        table = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise FieldTableError(f"{path}: cannot read field table ({exc})") from None
-    if not meta_path.exists():
-        raise FieldTableError(f"{meta_path}: missing (needed for the case and the kernel width)")
-    import json
-
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise FieldTableError(f"{meta_path}: cannot read metadata ({exc})") from None
-    if not isinstance(meta, dict) or "case" not in meta:
+    table, meta = read_table(path, need_meta=True)
+    if "case" not in meta:
         raise FieldTableError(f"{meta_path}: missing key 'case' (the case mapping of the run)")
     try:
         case = validate_case(meta["case"], str(meta_path))
@@ -149,11 +206,11 @@ def read_field_profile(path: str | Path) -> FieldProfile:
             raise FieldTableError(f"{path}: missing column '{column}' (the nonlocal calibration "
                                   f"needs {coord}, mu, p, g and their _err columns)")
     d = float(case.get("material", {}).get("d", 1.0))
-    width = _number(meta, ("coarse_graining", "width"))
-    if width is None or not width > 0:
+    width = kernel_width(meta, d)
+    if width is None:
         raise FieldTableError(f"{meta_path}: key 'coarse_graining.width' missing or not > 0 "
                               "(the kernel width sets the derivative windows and wall masks)")
-    rho_s = _number(meta, ("coarse_graining", "rho_s")) or float(
+    rho_s = meta_number(meta, "coarse_graining", "rho_s") or float(
         case.get("material", {}).get("rho_s", 1.0))
     measured = meta.get("geometry_measured") if isinstance(meta.get("geometry_measured"),
                                                            dict) else {}
@@ -165,7 +222,7 @@ def read_field_profile(path: str | Path) -> FieldProfile:
         else None
     return FieldProfile(path=path, case=case, coordinate=coord,
                         x=table[coord].to_numpy(float), values=values, errors=errors,
-                        width=float(width) * d, d=d, rho_s=rho_s,
+                        width=width, d=d, rho_s=rho_s,
                         walls=walls_of(case, measured), polar=case["geometry"] == "annular_shear",
                         steady=steady if isinstance(steady, bool) else None, measured=measured)
 

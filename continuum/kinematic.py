@@ -42,15 +42,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from continuum.field_profiles import FieldTableError, boundaries
-from continuum.wall_layers import (
+from continuum.field_profiles import (
+    FieldTableError,
+    boundaries,
     grain_diameter,
-    independent_samples,
     kernel_from_meta,
-    kernel_variance,
-    require_table_columns,
     source_name,
 )
+from continuum.wall_layers import independent_samples, kernel_variance, require_table_columns
 from granular_case.case import GEOMETRIES
 
 FORM = "F(phi) = a (phi_c - phi), fitted as F = c0 + c1 phi (a = -c1, phi_c = -c0/c1)"

@@ -46,6 +46,13 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
+from continuum.field_profiles import (
+    FieldTableError,
+    grain_diameter,
+    kernel_from_meta,
+    source_name,
+)
+
 WALL_LAYER_MODEL = ("gamma_dot(y) = gamma_dot_b + (gamma_dot_w - gamma_dot_b) cosh((y - H/2)/l) / "
                     "cosh(H/(2 l)), fitted through the coarse-graining kernel (M(l) factor)")
 SLIP_METHOD = ("weighted linear fit of v over the bins wall_margin .. wall_margin + slip_span from "
@@ -57,39 +64,8 @@ class WallLayerError(ValueError):
 
 
 # ---------------------------------------------------------------------------------------------
-# shared helpers for field tables (also used by continuum.kinematic)
-
-
-def source_name(meta: Mapping) -> str:
-    """How the messages name a table: its case name, else 'field table'."""
-    case = meta.get("case") if isinstance(meta, Mapping) else None
-    name = case.get("name") if isinstance(case, Mapping) else None
-    return f"case '{name}'" if name else "field table"
-
-
-def grain_diameter(meta: Mapping) -> float:
-    """d: ``coarse_graining.grain_diameter`` (the flowing grains' mean), else the case's
-    ``material.d``, else 1 (the DEM's reduced unit)."""
-    cg = meta.get("coarse_graining") or {}
-    d = cg.get("grain_diameter")
-    if not isinstance(d, int | float) or isinstance(d, bool) or not d > 0:
-        d = ((meta.get("case") or {}).get("material") or {}).get("d", 1.0)
-    return float(d)
-
-
-def kernel_from_meta(meta: Mapping):
-    """The coarse-graining kernel of the table (coarsegrain.kernels), or None if fields.json does
-    not say which (``coarse_graining.kernel`` and ``.width``)."""
-    from coarsegrain.kernels import KERNELS, make_kernel
-
-    cg = meta.get("coarse_graining") or {}
-    name, width = cg.get("kernel"), cg.get("width")
-    if name is None or width is None:
-        return None
-    if name not in KERNELS or not isinstance(width, int | float) or not width > 0:
-        raise WallLayerError(f"{source_name(meta)}: coarse_graining kernel {name!r} width "
-                             f"{width!r}: need one of {', '.join(KERNELS)} and a width > 0")
-    return make_kernel(name, float(width))
+# shared helpers for field tables (also used by continuum.kinematic; the metadata's readers:
+# continuum.field_profiles)
 
 
 def kernel_variance(kernel) -> float:
@@ -243,7 +219,10 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
     case, height, velocity = _plane_shear_inputs(table, meta)
     require_table_columns(table, ("y", "gamma_dot", "gamma_dot_err", "v", "v_err"), meta)
     d = grain_diameter(meta)
-    kernel = kernel_from_meta(meta)
+    try:
+        kernel = kernel_from_meta(meta)
+    except FieldTableError as exc:
+        raise WallLayerError(str(exc)) from None
     width = kernel.width if kernel is not None else None
     if wall_margin is None:
         wall_margin = 1.0 + 1.5 * (width / d if width else 1.0)

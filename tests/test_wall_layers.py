@@ -218,3 +218,30 @@ def test_real_plane_shear_run_slips_on_both_walls(long_plane_shear_run):
         assert slip[wall]["slip_fraction_err"] < 0.1
     assert slip["total_slip_fraction"] > 2 * slip["total_slip_fraction_err"]
     assert 0.25 < fit["mu_bulk"] < 0.4  # frictional disks' mu(I) in the bulk
+
+
+def test_metadata_readers_of_a_field_table():
+    """One reader of fields.json's numbers (continuum.field_profiles) for the wall layers, the
+    kinematic fit and the calibration: grain diameter, kernel width and kernel."""
+    from continuum.field_profiles import (
+        FieldTableError,
+        grain_diameter,
+        kernel_from_meta,
+        kernel_width,
+        meta_number,
+    )
+
+    meta = {"case": {"name": "c", "material": {"d": 2.0}},
+            "coarse_graining": {"kernel": "lucy", "width": 1.5, "grain_diameter": 1.25}}
+    assert grain_diameter(meta) == 1.25  # the measured mean first, then the case's d, then 1
+    assert grain_diameter({"case": meta["case"], "coarse_graining": {"grain_diameter": 0}}) == 2.0
+    assert grain_diameter({}) == 1.0
+    assert kernel_width(meta, 2.0) == 3.0  # width in d times the case's d
+    assert kernel_width({"coarse_graining": {"width": -1.0}}, 1.0) is None
+    assert meta_number(meta, "coarse_graining", "kernel") is None  # not a number
+    assert meta_number({"a": {"b": float("inf")}}, "a", "b") is None
+    kernel = kernel_from_meta(meta)
+    assert (kernel.name, kernel.width) == ("lucy", 1.5)
+    assert kernel_from_meta({"coarse_graining": {"width": 1.0}}) is None
+    with pytest.raises(FieldTableError, match="case 'c': coarse_graining kernel 'box'"):
+        kernel_from_meta({"case": meta["case"], "coarse_graining": {"kernel": "box", "width": 1}})
