@@ -1,21 +1,23 @@
 """Start-up of the three command lines, and ``coarsegrain profile`` end to end on small runs.
 
     python benchmarks/bench_startup.py [--run DIR] [--small-run DIR] [--repeat 5] [--before TREE]
+                                       [--no-runs]
 
 Rows (wall and CPU seconds of a fresh ``python -m ...`` process, median of ``--repeat``):
-``--help`` of ``coarsegrain``, ``coarsegrain profile``, ``continuum``, ``dem_inputs``; an
-argument error (a missing input); and ``python -m coarsegrain profile RUN --out F.csv`` on a
-tiny run and on a small one. ``--run DIR``: the tiny DEM run directory (default:
-tests/data/tiny_plane_shear.yaml, 261 grains, 14 frames in the window, run once with ``python -m
-dem_inputs run`` into a temporary directory, ~10 s); ``--small-run DIR``: the small one (default:
-benchmarks/cases/startup_plane_shear.yaml, 1046 grains, 51 frames, ~30 s: the size of issue 20's
-MercuryCG figure, 0.66 s end to end). Then, in this process, where a profile's time goes: the
-imports (``coarsegrain.pipeline`` and what it pulls in), the first ``coarse_grain`` call less
-the second (one-time set-up) and the second call (the work: read, deposit, fields, no writing);
-the cost of the compiled deposits' set-up in a fresh process (numba's import and first dispatch
-of its cached kernels); and the work per particle-frame of the small run with the numpy and with
-the compiled deposits, whose difference sets the break-even window size ``profile.COMPILED_FROM``
-(set-up / difference).
+``--help`` of ``coarsegrain`` and its ``profile``, ``grid``, ``scan-width``, of ``continuum`` and
+each of its subcommands, of ``dem_inputs``; argument errors (a missing input, ``continuum solve
+--nodes 2``); and ``python -m coarsegrain profile RUN --out F.csv`` on a tiny run and on a small
+one (``--no-runs``: not these, nor what follows them). ``--run DIR``: the tiny DEM run directory
+(default: tests/data/tiny_plane_shear.yaml, 261 grains, 14 frames in the window, run once with
+``python -m dem_inputs run`` into a temporary directory, ~10 s); ``--small-run DIR``: the small one
+(default: benchmarks/cases/startup_plane_shear.yaml, 1046 grains, 51 frames, ~30 s: the size of
+issue 20's MercuryCG figure, 0.66 s end to end). Then, in this process, where a profile's time
+goes: the imports (``coarsegrain.pipeline`` and what it pulls in), the first ``coarse_grain`` call
+less the second (one-time set-up) and the second call (the work: read, deposit, fields, no
+writing); the cost of the compiled deposits' set-up in a fresh process (numba's import and first
+dispatch of its cached kernels); and the work per particle-frame of the small run with the numpy
+and with the compiled deposits, whose difference sets the break-even window size
+``profile.COMPILED_FROM`` (set-up / difference).
 
 ``--before TREE``: a copy of an older tree of the project (e.g. ``git archive COMMIT | tar -x -C
 /tmp/old``); every command row is timed for it too, interleaved (same machine state), with
@@ -164,24 +166,37 @@ def main() -> int:
                     help="DEM run directory (default: benchmarks/cases/startup_plane_shear.yaml)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--before", type=Path, metavar="TREE", help="an older tree, timed too")
+    ap.add_argument("--no-runs", action="store_true",
+                    help="only the --help and argument-error rows: no DEM run, no profile")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_startup_"))
-    run = args.run or dem_run(ROOT / "tests/data/tiny_plane_shear.yaml", tmp / "run")
-    small = args.small_run or dem_run(ROOT / "benchmarks/cases/startup_plane_shear.yaml",
-                                      tmp / "small")
     py = sys.executable
+    case = str(ROOT / "tests/data/tiny_plane_shear.yaml")
     rows = [("coarsegrain --help", [py, "-m", "coarsegrain", "--help"]),
-            ("coarsegrain profile --help", [py, "-m", "coarsegrain", "profile", "--help"]),
+            *((f"coarsegrain {sub} --help", [py, "-m", "coarsegrain", sub, "--help"])
+              for sub in ("profile", "grid", "scan-width")),
             ("continuum --help", [py, "-m", "continuum", "--help"]),
+            *((f"continuum {sub} --help", [py, "-m", "continuum", sub, "--help"])
+              for sub in ("solve", "calibrate", "compare", "summarize", "hstop", "evolve")),
             ("dem_inputs --help", [py, "-m", "dem_inputs", "--help"]),
             ("coarsegrain profile, missing input", [py, "-m", "coarsegrain", "profile",
                                                     str(tmp / "nowhere"), "--out", "f.csv"]),
-            ("coarsegrain profile, tiny run end to end",
-             [py, "-m", "coarsegrain", "profile", str(run), "--out", str(tmp / "f.csv"),
-              "--quiet"]),
-            ("coarsegrain profile, small run end to end",
-             [py, "-m", "coarsegrain", "profile", str(small), "--out", str(tmp / "g.csv"),
-              "--quiet"])]
+            ("continuum solve, missing input", [py, "-m", "continuum", "solve",
+                                                str(tmp / "nowhere.yaml"), "-o", "p.csv"]),
+            ("continuum solve, --nodes 2", [py, "-m", "continuum", "solve", case, "-o",
+                                            "p.csv", "--nodes", "2"]),
+            ("continuum calibrate, missing input", [py, "-m", "continuum", "calibrate",
+                                                    str(tmp / "nowhere.csv"), "-o", "c.json"])]
+    if not args.no_runs:
+        run = args.run or dem_run(ROOT / "tests/data/tiny_plane_shear.yaml", tmp / "run")
+        small = args.small_run or dem_run(ROOT / "benchmarks/cases/startup_plane_shear.yaml",
+                                          tmp / "small")
+        rows += [("coarsegrain profile, tiny run end to end",
+                  [py, "-m", "coarsegrain", "profile", str(run), "--out", str(tmp / "f.csv"),
+                   "--quiet"]),
+                 ("coarsegrain profile, small run end to end",
+                  [py, "-m", "coarsegrain", "profile", str(small), "--out",
+                   str(tmp / "g.csv"), "--quiet"])]
     trees = [("now", ROOT)] + ([("before", args.before.resolve())] if args.before else [])
     print(f"{'command':42s} " + " ".join(f"{name + ' wall/cpu s':>20s}" for name, _ in trees))
     for label, cmd in rows:
@@ -197,6 +212,8 @@ def main() -> int:
             cpu = statistics.median(s[1] for s in samples[name])
             cells.append(f"{wall:9.2f} / {cpu:5.2f}    ")
         print(f"{label:42s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
+    if args.no_runs:
+        return 0
     for name, tree in trees:
         costs = import_costs(rows[-1][1], tree, tmp)
         print(f"\nimports of the small profile ({name}; -X importtime, cumulative, s): "
