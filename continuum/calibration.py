@@ -41,8 +41,14 @@ from scipy.optimize import least_squares
 
 from continuum.calibration_synthetic import correlated_noise
 from continuum.case import GEOMETRIES, CaseError, validate_case
-from continuum.field_profiles import FieldTableError, read_field_profile
+from continuum.field_profiles import (
+    FieldTableError,
+    kernel_width,
+    read_field_profile,
+    read_table,
+)
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
+from continuum.options import LAWS, METHODS, NOT_FITTED
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
 from continuum.xi_direct import (
     DirectExtractionError,
@@ -64,9 +70,6 @@ class CalibrationError(ValueError):
     """Bad input to the calibration (file, key or value named in the message)."""
 
 
-LAWS: dict[str, tuple[str, ...]] = {"linear": ("mu_s", "b"), "jop": ("mu_s", "mu_2", "I_0")}
-NOT_FITTED = ("A",)  # --fix keys beside the law's (A: measured by the nonlocal step)
-METHODS = ("direct", "inverse", "both")
 KINEMATIC_REASON = "kinematic g"  # xi.csv reason of a point whose g is F(phi) delta_v / d
 METHOD = (
     "effective-variance weighted least squares (errors in mu and I) on per-run bulk means; "
@@ -79,22 +82,9 @@ METHOD = (
 
 
 def read_field_table(path: str | Path) -> tuple[pd.DataFrame, dict]:
-    """Read ``fields.csv`` and the ``fields.json`` beside it (empty dict if there is none)."""
-    path = Path(path)
-    try:
-        table = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise CalibrationError(f"{path}: cannot read field table ({exc})") from None
-    meta_path = path.with_suffix(".json")
-    meta: dict = {}
-    if meta_path.exists():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise CalibrationError(f"{meta_path}: cannot read metadata ({exc})") from None
-        if not isinstance(meta, dict):
-            raise CalibrationError(f"{meta_path}: metadata must be a JSON object")
-    return table, meta
+    """Read ``fields.csv`` and the ``fields.json`` beside it (empty dict if there is none;
+    :func:`continuum.field_profiles.read_table`, CalibrationError naming the file)."""
+    return read_table(path, CalibrationError)
 
 
 def table_case(meta: dict, meta_path: Path) -> dict:
@@ -198,8 +188,7 @@ def bulk_point(path: str | Path, wall_margin: float = 5.0) -> BulkPoint:
             "need at least 2: use a smaller --wall-margin or a wider gap"
         )
     y_bulk = y[rows.index.to_numpy()]
-    width = meta.get("coarse_graining", {}).get("width")
-    width = float(width) * d if isinstance(width, int | float) else None
+    width = kernel_width(meta, d)
     n_eff = independent_bins(len(rows), float(y_bulk.max() - y_bulk.min()), width)
     mu, mu_err = _mean_and_error(rows["mu"].to_numpy(float),
                                  rows["mu_err"].to_numpy(float) if "mu_err" in rows else None,
@@ -827,9 +816,7 @@ def parametric_bootstrap(paths: Sequence[str | Path], reference: dict, replicate
         table, meta = read_field_table(path)
         case = table_case(meta, path.with_suffix(".json"))
         coord = GEOMETRIES[case["geometry"]].coordinate
-        width = (meta.get("coarse_graining") or {}).get("width")
-        d = float(case.get("material", {}).get("d", 1.0))
-        width = float(width) * d if isinstance(width, int | float) and width > 0 else None
+        width = kernel_width(meta, float(case.get("material", {}).get("d", 1.0)))
         originals.append((path, table, meta, coord, width))
     samples: dict[str, list[float]] = {}
     failures: list[str] = []
@@ -882,7 +869,7 @@ def write_calibration(calibration: dict, path: str | Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# command line (plugged into ``python -m continuum`` by continuum.__main__.PLUGIN_MODULES)
+# command line: run_calibrate (its arguments: continuum.__main__)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -921,56 +908,3 @@ def run_calibrate(args: argparse.Namespace) -> int:
               "failed) std / reported error: " + ", ".join(
                   f"{k} {boot[k]:.3g}/{boot['reported'][k]:.3g}" for k in boot["ratio"]))
     return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add the ``calibrate`` subcommand."""
-    parser = subparsers.add_parser("calibrate", help="fit the local law mu(I) on plane-shear "
-                                   "bulk and the nonlocal amplitude A on tables of any geometry")
-    parser.add_argument("fields", nargs="+", help="fields.csv of each run (fields.json beside)")
-    parser.add_argument("-o", "--out", required=True,
-                        help="calibration JSON (xi.csv of the direct extraction beside it)")
-    parser.add_argument("--law", choices=tuple(LAWS), default="linear")
-    parser.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
-                        help="fix a parameter (mu_s, b | mu_2, I_0; A: then A is not fitted); "
-                        "repeatable")
-    parser.add_argument("--wall-margin", type=float, default=5.0,
-                        help="local law: bins closer than this to a wall are left out (d)")
-    parser.add_argument("--method", choices=METHODS, default="both",
-                        help="how A is measured (default both, A from the inverse fit)")
-    parser.add_argument("--local-cases", nargs="+", metavar="NAME",
-                        help="cases whose bulk feeds the local law (default: plane_shear ones)")
-    parser.add_argument("--nonlocal-cases", nargs="+", metavar="NAME",
-                        help="cases that feed A (default: all, if any is not plane_shear)")
-    parser.add_argument("--inverse-free", nargs="+", default=[], metavar="PARAM",
-                        help="law parameters also fitted by the inverse fit (e.g. mu_s b)")
-    parser.add_argument("--fit-wall-fluidity", nargs="+", default=[], metavar="BOUNDARY",
-                        help="fit a wall fluidity g_w (fluidity_bc {value: g_w}) at these "
-                        "boundaries of each nonlocal case in the inverse fit")
-    parser.add_argument("--xi-window", type=float, default=3.0,
-                        help="direct: half-width of the local fits (kernel widths)")
-    parser.add_argument("--xi-wall-margin", type=float, default=2.0,
-                        help="nonlocal: bins closer to a wall are masked (kernel widths)")
-    parser.add_argument("--xi-significance", type=float, default=2.0,
-                        help="direct: standard errors by which lap g, g - g_loc and "
-                        "mu - mu_s must differ from 0")
-    parser.add_argument("--A-bounds", type=float, nargs=2, default=[0.02, 3.0],
-                        metavar=("LOW", "HIGH"), help="inverse: search interval of A")
-    parser.add_argument("--rate-floor", type=float, default=1.0,
-                        help="inverse: log-rate floor, in median shear-rate errors")
-    from continuum.__main__ import INVERSE_DRIVES
-
-    parser.add_argument("--inverse-drive", choices=INVERSE_DRIVES,
-                        default="fitted",
-                        help="inverse: what drives each solved case: fitted (each wall-driven "
-                        "case's drive and fixed-wall slip fitted with A: wall slip not read as "
-                        "nonlocality), or as solve --drive: the measured wall speed, wall shear "
-                        "stress or near-wall DEM velocities")
-    parser.add_argument("--no-kinematic-g", action="store_true",
-                        help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
-                        "where the shear rate is not resolved")
-    parser.add_argument("--bootstrap", type=int, default=0, metavar="N",
-                        help="parametric bootstrap with N replicates of the tables: the "
-                        "spread of mu_s, b, A, nu, g_w beside the reported errors")
-    parser.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED")
-    parser.set_defaults(func=run_calibrate)
