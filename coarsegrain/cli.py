@@ -155,12 +155,12 @@ def main(argv: list[str] | None = None) -> int:
             args.inputs, case, kernel=args.kernel, widths=widths, bins=args.bins,
             skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
             show_progress=not args.quiet, reader=args.reader, read_ahead=args.read_ahead,
-            own=own, as_dataframe=False))
+            own=own, as_dataframe=False, blocks=True))
         done = []
-        for w, (table, meta) in zip(widths, results, strict=True):
+        for w, (table, meta, blocks) in zip(widths, results, strict=True):
             out = args.out if args.command == "profile" else \
                 args.out.with_name(f"{args.out.stem}_w{w:g}.csv")
-            csv, js = write_fields(table, meta, out)
+            csv, js = write_fields(table, meta, out, blocks)  # and <stem>_blocks.csv.gz
             h = meta["geometry_measured"]["H"]
             print(f"coarsegrain: wrote {csv} ({meta['coarse_graining']['bins']} bins, "
                   f"{meta['window']['frames']} "

@@ -143,7 +143,7 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
                         dt: float | None = None, manifest: dict | None = None,
                         show_progress: bool = False, reader: str = "fast",
                         read_ahead: int | None = None, own: OwnRun | None = None,
-                        as_dataframe: bool = True):
+                        as_dataframe: bool = True, blocks: bool = False):
     """Coarse-grain dumps of one case for each kernel width of ``widths`` in ONE pass over the
     frames (the deposits are shared, see :class:`.profile.ProfileAccumulator`); returns
     [(table DataFrame, metadata dict)] in the order of ``widths``. ``reader``: ``fast`` or
@@ -152,7 +152,9 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
     thread). ``own``: a user's own run (:class:`.foreign.OwnRun`: the engines' column names,
     grain types, box frame, bins' span, the first frames' checks; default: those checks only).
     ``as_dataframe=False``: each table as a dict of columns (name -> array, in the table's
-    order), what :func:`write_fields` writes without importing pandas (the command line's)."""
+    order), what :func:`write_fields` writes without importing pandas (the command line's).
+    ``blocks``: each item is (table, metadata, block table), the block table the fields' values
+    in every time block (:func:`block_table`; :func:`write_fields` writes it beside the table)."""
     own = own or OwnRun()
     geo = own.geometry or profile_geometry(case["geometry"])
     dim = int(case.get("dimension", 2))
@@ -243,9 +245,9 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
     flag_steady_state(meta["window"], window, manifest)
     out = []
     for kern in kerns:
-        mean, err, blocks = acc.fields(centres, kern)
+        mean, err, block_info, per_block = acc.fields(centres, kern, with_blocks=True)
         cg = {"kernel": kern.name, "width": kern.width, "bins": nbins, "cutoff": kern.cutoff,
-              **common, **blocks}
+              **common, **block_info}
         if len(widths) > 1:  # the nodes its point fields and its CDF part were read on
             cg["point_spacing"], cg["cdf_spacing"] = acc.read_spacings(kern)
         table = _table(geo.coordinate, centres, mean, err)
@@ -255,8 +257,11 @@ def coarse_grain_widths(inputs: list[Path], case: dict, *, kernel: str = "gaussi
             import pandas as pd
 
             table = pd.DataFrame(table)
-        out.append((table, {"case": case, "coarse_graining": cg, **copy.deepcopy(meta),
-                            "geometry_measured": measured}))
+        item = (table, {"case": case, "coarse_graining": cg, **copy.deepcopy(meta),
+                        "geometry_measured": measured})
+        if blocks:
+            item += (block_table(geo.coordinate, centres, per_block),)
+        out.append(item)
     return out
 
 
@@ -318,14 +323,70 @@ def write_table_csv(f, columns) -> None:
     writer.writerows(zip(*text, strict=True))
 
 
-def write_fields(table, meta: dict, out: str | Path) -> tuple[Path, Path]:
+def write_fields(table, meta: dict, out: str | Path, blocks: dict | None = None
+                 ) -> tuple[Path, Path]:
     """Write ``out`` (CSV: :func:`write_table_csv`) and the JSON of the same stem beside it,
-    each via a temporary name; ``table``: a dict of columns or a DataFrame."""
+    each via a temporary name; ``table``: a dict of columns or a DataFrame. ``blocks``: the
+    block table (:func:`block_table`), written first as ``<stem>_blocks.csv.gz``
+    (:func:`write_block_table`) and declared in the JSON's ``coarse_graining.block_values``;
+    the field table is the same with or without it."""
     out = Path(out)
     js = out.with_suffix(".json")
+    if blocks is not None:
+        meta = copy.copy(meta)
+        meta["coarse_graining"] = dict(meta["coarse_graining"],
+                                       block_values=write_block_table(blocks, out, meta))
     atomic_write(out, lambda f: write_table_csv(f, table))
     write_json(js, meta)
     return out, js
+
+
+# the fields whose values in every time block are written beside the table (those the
+# calibration resamples and whose covariance it estimates: continuum.field_profiles)
+BLOCK_FIELDS = ("v", "gamma_dot", "p", "tau", "mu", "I", "g", "phi", "dv")
+
+
+def block_table(coord: str, centres, per_block: dict) -> dict[str, np.ndarray]:
+    """Columns ``block`` (0 .. blocks - 1), the coordinate and the :data:`BLOCK_FIELDS` that
+    ``per_block`` (name -> (blocks, bins): each time block's fields, as ProfileAccumulator.fields
+    with_blocks gives them) holds; block-major rows (block 0's bins in the table's order, then
+    block 1's, ...)."""
+    centres = np.asarray(centres, dtype=float)
+    names = [c for c in BLOCK_FIELDS if c in per_block]
+    nblocks = per_block[names[0]].shape[0] if names else 0
+    data = {"block": np.repeat(np.arange(nblocks), centres.size),
+            coord: np.tile(centres, nblocks)}
+    data.update({c: np.asarray(per_block[c], dtype=float).reshape(-1) for c in names})
+    return data
+
+
+def block_file(out: str | Path) -> Path:
+    """Where the block table of the field table ``out`` goes: ``<stem>_blocks.csv.gz``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_blocks.csv.gz")
+
+
+def write_block_table(blocks: dict, out: str | Path, meta: dict) -> dict:
+    """Write the block table beside the field table ``out`` (gzip CSV, the table's number format,
+    gzip header time 0: the same bytes for the same data) whole or not at all; returns its
+    declaration for fields.json's ``coarse_graining.block_values``: ``file`` (name, beside
+    the table), ``n_blocks``, ``block_frames``, ``fields``, ``rows``."""
+    import gzip
+    import io
+
+    path = block_file(out)
+
+    def write(fh) -> None:
+        with gzip.GzipFile(fileobj=fh, mode="wb", mtime=0) as gz, \
+                io.TextIOWrapper(gz, encoding="utf-8", newline="") as text:
+            write_table_csv(text, blocks)
+
+    atomic_write(path, write, binary=True)
+    names = [c for c in blocks if c not in ("block",)][1:]
+    cg = meta.get("coarse_graining", {})
+    return {"file": path.name, "n_blocks": int(cg.get("blocks", 0)),
+            "block_frames": cg.get("block_frames"), "fields": names,
+            "rows": "block-major: block 0's bins in the table's order, then block 1's, ..."}
 
 
 def log(msg: str) -> None:

@@ -400,9 +400,11 @@ class ProfileAccumulator:
         return self._every[id(kernel)][0] * self.grid.spacing, self.grid.spacing
 
     # ---------------------------------------------------------------- at the end
-    def fields(self, bins: np.ndarray, kernel: Kernel | None = None):
+    def fields(self, bins: np.ndarray, kernel: Kernel | None = None, with_blocks: bool = False):
         """(mean columns, error columns, block info) on the bin centres ``bins``, for ``kernel``
-        (one of the accumulator's kernels; default the first)."""
+        (one of the accumulator's kernels; default the first). ``with_blocks``: a fourth item,
+        every column's values in each time block (name -> (blocks, bins)), the values whose
+        spread gives the errors (written beside the table: docs/contracts.md "Field table")."""
         if kernel is None:
             kernel = self.kernel
         elif not any(kernel is k for k in self.kernels):
@@ -436,6 +438,8 @@ class ProfileAccumulator:
             err = {k: np.full_like(mean[k], np.nan) for k in mean}
         info = {"tau_int_frames": tau, "block_frames": max(length, self.sums.block_len),
                 "blocks": nblocks}
+        if with_blocks:
+            return mean, err, info, {k: v[1:] for k, v in derived.items()}
         return mean, err, info
 
     def _bands(self, bins: np.ndarray, kern: Kernel, grid: SubGrid, kinds: str):

@@ -474,7 +474,9 @@ def write_text_dump(path, frames, kind="atoms", gz=True):
             np.savetxt(f, data, fmt="%.10g")
 
 
-def synthetic_run(tmp_path, steps=(100, 200, 300), n=50, contacts=True):
+def synthetic_run(tmp_path, steps=(100, 200, 300), n=50, contacts=True, jitter=0.0):
+    """A tiny plane-shear run directory; ``jitter``: the flowing grains' vx get that much white
+    noise per frame (else every frame is the same)."""
     run = tmp_path / "run"
     (run / "dumps").mkdir(parents=True)
     rng = np.random.default_rng(4)
@@ -482,8 +484,10 @@ def synthetic_run(tmp_path, steps=(100, 200, 300), n=50, contacts=True):
     types = np.ones(n)
     types[:5], types[5:10] = 2, 3
     y[:5], y[5:10] = 0.0, 10.0
+    noise = np.random.default_rng(5)
     for step in steps:
-        fr = atoms_frame(y, vx=y / 10, types=types, step=step)
+        vx = y / 10 + (jitter * noise.normal(size=n) if jitter else 0.0)
+        fr = atoms_frame(y, vx=vx, types=types, step=step)
         fr.data[5:10, 7] = 1.0
         write_text_dump(run / "dumps" / f"atoms.{step}.dump.gz",
                         [(step, fr.columns, fr.data, fr.box)])
@@ -739,10 +743,67 @@ def test_cli_writes_contract_table_and_json(tmp_path, capsys):
     assert measured["slip_fraction"] == pytest.approx(
         (abs(measured["v_near_low"]) + abs(measured["v_near_high"] - 1.0)), rel=1e-12)
     assert table["y"].iloc[-1] == pytest.approx(10 - 0.25)
-    assert sorted(p.name for p in out.parent.iterdir()) == ["fields.csv", "fields.json"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["fields.csv", "fields.json",
+                                                            "fields_blocks.csv.gz"]
     # skip a strain of 0.15 (= 0.15 H / V = 1.5 time units = 150 steps): only step 300 remains
     assert main(["profile", str(run), "--out", str(out), "--skip-strain", "0.15", "--quiet"]) == 0
     assert json.loads(out.with_suffix(".json").read_text())["window"]["frames"] == 1
+
+
+def test_block_values_round_trip_and_leave_the_table_unchanged(tmp_path):
+    """The CLI writes each time block's fields beside the table (fields_blocks.csv.gz, declared
+    in coarse_graining.block_values); the field table is byte for byte the one written without
+    them, and the blocks read back give the table's errors: std over blocks (ddof 1) /
+    sqrt(blocks) = <field>_err to the 10 digits of the files."""
+    import pandas as pd
+
+    from coarsegrain.pipeline import BLOCK_FIELDS, block_file, coarse_grain_widths, write_fields
+
+    run = synthetic_run(tmp_path, steps=tuple(range(100, 4100, 100)), jitter=0.3)
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest["measured_phase"]["end_step"] = 4000
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "out" / "fields.csv"
+    assert main(["profile", str(run), "--out", str(out), "--bins", "20", "--quiet"]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    declared = meta["coarse_graining"]["block_values"]
+    nb = meta["coarse_graining"]["blocks"]
+    assert declared["file"] == "fields_blocks.csv.gz" and declared["n_blocks"] == nb >= 5
+    assert declared["block_frames"] == meta["coarse_graining"]["block_frames"]
+    case = {"name": "synth", "geometry": "plane_shear", "dimension": 2,
+            "domain": {"H": 10}, "loading": {"pressure": 1.0, "wall_velocity": 1.0}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        [(table, plain_meta, blocks)] = coarse_grain_widths([run], case, widths=[1.0], bins=20,
+                                                            as_dataframe=False, blocks=True)
+    plain = tmp_path / "plain" / "fields.csv"
+    write_fields(table, plain_meta, plain)  # no blocks
+    assert out.read_bytes() == plain.read_bytes()
+    assert not block_file(plain).exists()
+    assert "block_values" not in json.loads(plain.with_suffix(".json").read_text())[
+        "coarse_graining"]
+    # the same bytes again (gzip header without a time stamp)
+    again = tmp_path / "again" / "fields.csv"
+    write_fields(table, plain_meta, again, blocks)
+    assert block_file(again).read_bytes() == block_file(out).read_bytes()
+    back = pd.read_csv(block_file(out))
+    fields = pd.read_csv(out)
+    assert list(back.columns) == ["block", "y", *declared["fields"]]
+    assert declared["fields"] == [c for c in BLOCK_FIELDS if c in fields.columns]
+    assert {"v", "gamma_dot", "p", "mu", "g", "phi", "dv"} <= set(declared["fields"])
+    assert len(back) == nb * 20
+    assert np.array_equal(back["y"].to_numpy().reshape(nb, 20)[3], fields["y"].to_numpy())
+    for name in declared["fields"]:
+        per_block = back[name].to_numpy().reshape(nb, 20)
+        err = fields[f"{name}_err"].to_numpy()
+        # (the grains do not move: phi's and the contacts' block values differ by round-off)
+        ok = np.isfinite(err) & (err > 1e-9 * np.nanmax(np.abs(fields[name])))
+        if name in ("v", "gamma_dot", "g", "dv", "I"):
+            assert ok.sum() >= 10, name
+        se = np.std(per_block[:, ok], axis=0, ddof=1) / np.sqrt(nb)
+        np.testing.assert_allclose(se, err[ok], rtol=1e-7, err_msg=name)
+    # v's noise is real (jitter 0.3 over 40 frames): errors well above zero
+    assert np.nanmedian(fields["v_err"]) > 1e-3
 
 
 def test_cli_bad_input_one_line_error(tmp_path, capsys):

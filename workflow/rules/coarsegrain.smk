@@ -1,4 +1,5 @@
-# DEM dumps -> field table (fields.csv + fields.json, docs/contracts.md "Field table").
+# DEM dumps -> field table (fields.csv + fields.json, and the fields' values in every time
+# block, fields_blocks.csv.gz; docs/contracts.md "Field table").
 
 
 rule coarsegrain:
@@ -8,6 +9,7 @@ rule coarsegrain:
     output:
         fields=f"{R}/cases/{{case}}/fields.csv",
         meta=f"{R}/cases/{{case}}/fields.json",
+        blocks=f"{R}/cases/{{case}}/fields_blocks.csv.gz",
     log:
         f"{R}/logs/coarsegrain/{{case}}.log",
     benchmark:

@@ -7,6 +7,8 @@ rule calibrate:
     # every case (docs/calibration.md); xi.csv of the direct extraction beside the JSON.
     input:
         fields=expand(f"{R}/cases/{{case}}/fields.csv", case=CASES),
+        # each table's time blocks (read beside it: the errors' covariance, --bootstrap)
+        blocks=expand(f"{R}/cases/{{case}}/fields_blocks.csv.gz", case=CASES),
     output:
         f"{R}/calibration.json",
     log:
