@@ -20,7 +20,8 @@ other geometries (every table may be given, of any geometry): by direct extracti
 F(phi) of Zhang & Kamrin (continuum.kinematic), whose g extends the direct extraction into
 creeping zones; the wall layers of every plane-shear table (continuum.wall_layers) with their
 NGF reading, a wall fluidity g_w per run (continuum.xi_inverse.fit_wall_fluidity); and, on
-request, a parametric bootstrap of all the errors (:func:`parametric_bootstrap`). See
+request, a bootstrap of all the errors (:func:`bootstrap_errors`: of the tables' time blocks,
+:func:`block_bootstrap`, where every table has them, else :func:`parametric_bootstrap`). See
 docs/calibration.md.
 """
 
@@ -41,7 +42,7 @@ from scipy.optimize import least_squares
 
 from continuum.calibration_synthetic import correlated_noise
 from continuum.case import GEOMETRIES, CaseError, validate_case
-from continuum.field_profiles import FieldTableError, read_field_profile
+from continuum.field_profiles import FieldTableError, read_block_values, read_field_profile
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
 from continuum.xi_direct import (
@@ -394,8 +395,8 @@ def calibrate(paths: Sequence[str | Path], law: str = "linear",
     None). Beside A: ``kinematic`` (F(phi) of Zhang & Kamrin on all tables with dv; with
     ``kinematic_g`` its g extends the measured g of the direct extraction into creeping
     zones), ``wall_layers`` (per plane-shear table: the cosh wall layer, slip and the NGF wall
-    fluidity g_w at the calibrated A; their scaling with I), and with ``bootstrap`` = N > 0 the
-    parametric bootstrap of the errors (:func:`parametric_bootstrap`). See
+    fluidity g_w at the calibrated A; their scaling with I), and with ``bootstrap`` = N > 0 a
+    bootstrap of the errors (:func:`bootstrap_errors`: block or parametric). See
     docs/calibration.md.
     """
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0 \
@@ -410,8 +411,7 @@ def calibrate(paths: Sequence[str | Path], law: str = "linear",
                 "kinematic_g": kinematic_g}
     out = calibrate_once(paths, xi_csv=xi_csv, extras=True, **settings)
     if bootstrap:
-        out["bootstrap"] = parametric_bootstrap(paths, out, bootstrap, bootstrap_seed,
-                                                settings)
+        out["bootstrap"] = bootstrap_errors(paths, out, bootstrap, bootstrap_seed, settings)
     return out
 
 
@@ -732,6 +732,7 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
         for b in boundaries:
             w = walls[b]
             entry[b] = {"g_w": w["value"], "g_w_err": w["error"],
+                        "g_w_err_kernel": w.get("error_kernel"),
                         "ratio": w["value"] / g_loc if g_loc > 0 else None,
                         "ratio_err": (w["error"] / g_loc if g_loc > 0 and w["error"] is not None
                                       else None)}
@@ -750,7 +751,7 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
 
 
 # ---------------------------------------------------------------------------------------------
-# uncertainty: parametric bootstrap of the field tables
+# uncertainty: bootstrap of the field tables (their time blocks, or parametric)
 
 
 def resample_table(table: pd.DataFrame, coordinate: str, width: float | None,
@@ -805,23 +806,10 @@ def _reported_errors(cal: dict) -> dict[str, float]:
     return {k: float(v) for k, v in errors.items() if v is not None}
 
 
-def parametric_bootstrap(paths: Sequence[str | Path], reference: dict, replicates: int,
-                         seed: int, settings: dict) -> dict:
-    """Standard deviations of mu_s, b (mu_2, I_0), A, A_direct, A_inverse, nu and the runs' g_w
-    over ``replicates`` re-calibrations of resampled tables (:func:`resample_table`), beside the
-    reported (linearised) errors of ``reference``.
-
-    The field tables hold each bin's time-block standard error, not the blocks, so the blocks
-    cannot be resampled; the parametric bootstrap draws each table again from the noise model
-    that the linearised errors assume (each field's block error, kernel-correlated across bins,
-    fields independent) and repeats every step: bulk means, the local-law fit, the masks of the
-    direct extraction, lap g, both A fits, g_w. It therefore tests the linearisation, the n_eff
-    treatment of the correlated bins, the propagation of the local law's errors into A and the
-    selection of points by significance, not the noise model itself. Replicates whose
-    calibration is refused are counted (``n_failed``, first message in ``failures``).
-    """
-    rng = np.random.default_rng(seed)
-    originals = []
+def _load_tables(paths: Sequence[str | Path]) -> list[dict]:
+    """Each table for the bootstrap: path, table, meta, coordinate, kernel width (length
+    units), time blocks (name -> (blocks, bins), or None)."""
+    out = []
     for path in paths:
         path = Path(path)
         table, meta = read_field_table(path)
@@ -830,17 +818,125 @@ def parametric_bootstrap(paths: Sequence[str | Path], reference: dict, replicate
         width = (meta.get("coarse_graining") or {}).get("width")
         d = float(case.get("material", {}).get("d", 1.0))
         width = float(width) * d if isinstance(width, int | float) and width > 0 else None
-        originals.append((path, table, meta, coord, width))
+        require_columns(table, [coord], path)
+        try:
+            blocks = read_block_values(path, meta, coord, table[coord].to_numpy(float))
+        except FieldTableError as exc:
+            raise CalibrationError(str(exc)) from None
+        out.append({"path": path, "table": table, "meta": meta, "coord": coord,
+                    "width": width, "blocks": blocks})
+    return out
+
+
+def resample_blocks(table: pd.DataFrame, blocks: dict[str, np.ndarray],
+                    rng: np.random.Generator) -> pd.DataFrame:
+    """One block-bootstrap replicate of a field table: nb of its nb time blocks drawn with
+    replacement (the same draw for every field, so that the fields' correlations are kept),
+    and every field f of ``blocks`` moved by the resampled blocks' mean less all blocks' mean,
+
+        f* = f + sqrt(nb / (nb - 1)) (mean_{b in draw} f_b - mean_b f_b),
+
+    so that the replicates' centre is the table's own value (its ratio-of-means fields and the
+    trailing partial block included) and their variance the table's squared error
+    (sd_b^2 (ddof 1) / nb: the bootstrap's own variance of a mean, sd_b^2 (ddof 0) / nb, times
+    nb / (nb - 1)). Bins where a block value is not finite keep the table's value; the other
+    columns (and the errors) are kept."""
+    nb = next(iter(blocks.values())).shape[0]
+    pick = rng.integers(0, nb, nb)
+    factor = math.sqrt(nb / (nb - 1))
+    new = table.copy()
+    for name, values in blocks.items():
+        if name not in table.columns:
+            continue
+        delta = factor * (values[pick].mean(axis=0) - values.mean(axis=0))
+        new[name] = table[name].to_numpy(float) + np.where(np.isfinite(delta), delta, 0.0)
+    return new
+
+
+def bootstrap_errors(paths: Sequence[str | Path], reference: dict, replicates: int, seed: int,
+                     settings: dict) -> dict:
+    """The bootstrap of ``calibrate --bootstrap N``: :func:`block_bootstrap` where every table
+    has its time blocks (coarse_graining.block_values, at least 2), else
+    :func:`parametric_bootstrap` (``kind`` says which; ``kind_note`` names the tables without
+    blocks)."""
+    tables = _load_tables(paths)
+    missing = [t["path"].parent.name + "/" + t["path"].name for t in tables
+               if not t["blocks"]]
+    if not missing:
+        return block_bootstrap(tables, reference, replicates, seed, settings)
+    out = parametric_bootstrap(tables, reference, replicates, seed, settings)
+    out["kind_note"] = ("parametric: no time blocks (coarse_graining.block_values) in "
+                        + ", ".join(missing))
+    return out
+
+
+def block_bootstrap(tables: list[dict], reference: dict, replicates: int, seed: int,
+                    settings: dict) -> dict:
+    """Standard deviations of mu_s, b (mu_2, I_0), A, A_direct, A_inverse, nu and the runs' g_w
+    over ``replicates`` re-calibrations of tables rebuilt from resampled time blocks
+    (:func:`resample_blocks`, each table's blocks drawn independently), beside the reported
+    errors of ``reference``. Unlike the parametric bootstrap it assumes no noise model: the
+    blocks (3 tau_int long, about independent) carry the real noise of the run, its
+    correlation along the profile and between the fields included, so it tests the
+    reported errors themselves (their block-jackknife covariance, continuum.xi_inverse), the
+    linearisation and every step's non-linearity (masks, fitted drives). Its spread is
+    itself uncertain: with nb blocks the bootstrap sees only nb draws per table (its variance
+    good to about sqrt(2 / (nb - 1))), and by 1 / sqrt(2 N) for N replicates."""
+    out = _bootstrap_loop(tables, reference, replicates, seed, settings,
+                          lambda t, rng: resample_blocks(t["table"], t["blocks"], rng))
+    out["kind"] = "block"
+    out["method"] = ("block bootstrap: each table's time blocks resampled with replacement "
+                     "(independently per table, the same draw for all its fields), its fields "
+                     "moved by the resampled blocks' mean less the blocks' mean (times "
+                     "sqrt(nb/(nb-1))); every fit repeated (calibration.block_bootstrap)")
+    out["n_blocks"] = {t["meta"]["case"].get("name", str(t["path"])): int(
+        next(iter(t["blocks"].values())).shape[0]) for t in tables}
+    return out
+
+
+def parametric_bootstrap(tables: list[dict], reference: dict, replicates: int,
+                         seed: int, settings: dict) -> dict:
+    """Standard deviations of mu_s, b (mu_2, I_0), A, A_direct, A_inverse, nu and the runs' g_w
+    over ``replicates`` re-calibrations of resampled tables (:func:`resample_table`), beside the
+    reported (linearised) errors of ``reference``; ``tables`` as :func:`_load_tables`.
+
+    For tables without their time blocks: the parametric bootstrap draws each table again from
+    the noise model that the linearised errors assume (each field's block error,
+    kernel-correlated across bins, fields independent) and repeats every step: bulk means, the
+    local-law fit, the masks of the direct extraction, lap g, both A fits, g_w. It therefore
+    tests the linearisation, the n_eff treatment of the correlated bins, the propagation of the
+    local law's errors into A and the selection of points by significance, not the noise model
+    itself (the block bootstrap does: :func:`block_bootstrap`).
+    """
+    out = _bootstrap_loop(tables, reference, replicates, seed, settings,
+                          lambda t, rng: resample_table(t["table"], t["coord"], t["width"], rng))
+    out["kind"] = "parametric"
+    out["method"] = ("parametric bootstrap: each table resampled from its error columns "
+                     "with the kernel correlation exp(-dx^2/4w^2), fields independent; "
+                     "every fit repeated (calibration.parametric_bootstrap)")
+    return out
+
+
+def _bootstrap_loop(tables: list[dict], reference: dict, replicates: int, seed: int,
+                    settings: dict, resample) -> dict:
+    """``replicates`` calibrations of the tables made by ``resample(table entry, rng)``, written
+    to a temporary folder (their JSON without block_values: a replicate needs only the fitted
+    numbers); the spread of every number beside its reported error. Replicates whose
+    calibration is refused are counted (``n_failed``, first messages in ``failures``)."""
+    rng = np.random.default_rng(seed)
     samples: dict[str, list[float]] = {}
     failures: list[str] = []
     with tempfile.TemporaryDirectory(prefix="calibrate-bootstrap-") as tmp:
         for k in range(replicates):
             rep_paths = []
-            for i, (path, table, meta, coord, width) in enumerate(originals):
-                target = Path(tmp) / f"{i}" / path.name
+            for i, entry in enumerate(tables):
+                target = Path(tmp) / f"{i}" / entry["path"].name
                 target.parent.mkdir(parents=True, exist_ok=True)
-                resample_table(table, coord, width, rng).to_csv(target, index=False,
-                                                                float_format="%.10g")
+                resample(entry, rng).to_csv(target, index=False, float_format="%.10g")
+                meta = dict(entry["meta"])
+                if isinstance(meta.get("coarse_graining"), dict):
+                    meta["coarse_graining"] = {k: v for k, v in meta["coarse_graining"].items()
+                                               if k != "block_values"}
                 target.with_suffix(".json").write_text(json.dumps(meta))
                 rep_paths.append(target)
             try:
@@ -853,9 +949,6 @@ def parametric_bootstrap(paths: Sequence[str | Path], reference: dict, replicate
     reference_values = _bootstrap_values(reference)
     reported = _reported_errors(reference)
     out: dict = {"n_replicates": replicates, "n_failed": len(failures), "seed": seed,
-                 "method": ("parametric bootstrap: each table resampled from its error columns "
-                            "with the kernel correlation exp(-dx^2/4w^2), fields independent; "
-                            "every fit repeated (calibration.parametric_bootstrap)"),
                  "failures": failures[:3], "mean": {}, "reported": {}, "ratio": {},
                  "samples": {k: [float(v) for v in vals] for k, vals in samples.items()}}
     for key in reference_values:
@@ -917,7 +1010,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         print(f"calibrate: flag: {flag}")
     if "bootstrap" in calibration:
         boot = calibration["bootstrap"]
-        print(f"calibrate: bootstrap ({boot['n_replicates']} replicates, {boot['n_failed']} "
+        print(f"calibrate: {boot['kind']} bootstrap ({boot['n_replicates']} replicates, "
+              f"{boot['n_failed']} "
               "failed) std / reported error: " + ", ".join(
                   f"{k} {boot[k]:.3g}/{boot['reported'][k]:.3g}" for k in boot["ratio"]))
     return 0
@@ -970,7 +1064,8 @@ def register_cli(subparsers) -> None:
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")
     parser.add_argument("--bootstrap", type=int, default=0, metavar="N",
-                        help="parametric bootstrap with N replicates of the tables: the "
-                        "spread of mu_s, b, A, nu, g_w beside the reported errors")
+                        help="bootstrap with N replicates of the tables (of their time "
+                        "blocks where every table has them, else parametric): the spread of "
+                        "mu_s, b, A, nu, g_w beside the reported errors")
     parser.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED")
     parser.set_defaults(func=run_calibrate)

@@ -21,6 +21,16 @@ columns hold these standard deviations: ``rel * |f|`` plus, for the shear rate, 
 absolute terms, as in the DEM); g_err and I_err follow by propagation. The JSON declares this
 (``coarse_graining.noise_model: independent_fields``, continuum.noise_correlation): unlike
 coarsegrain's tables, whose shear rate is the derivative of v and shares its noise.
+
+Time blocks (``blocks`` = nb > 0): the table is then made as the coarse graining makes it, from
+nb time blocks: block b's v, gamma_dot, tau and p are the smoothed fields plus
+f_err sqrt(nb) n_{f,b}(x), the noise n correlated between bins as exp(-dx^2 / (4 s^2)) with
+s = ``noise_width`` (default the kernel width; longer, as in real DEM tables whose noise is
+correlated over more than the kernel: docs/calibration.md, Uncertainty), independent between
+blocks and fields; the table's fields are the blocks' means (mu, g, I of the mean fields, each
+block's from its own), its errors the blocks' standard error sd_b / sqrt(nb) (as noisy as a DEM
+table's), and the blocks are written beside it (``fields_blocks.csv.gz``, declared in
+``coarse_graining.block_values``: the contract of coarsegrain's tables).
 """
 
 from __future__ import annotations
@@ -69,14 +79,20 @@ def correlated_noise(centres: np.ndarray, width: float, rng: np.random.Generator
 
 def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
                      noise: Noise = Noise(), spacing: float = 0.25,
-                     nodes: int = 2001, slip: float = 0.0) -> tuple[pd.DataFrame, dict]:
+                     nodes: int = 2001, slip: float = 0.0, blocks: int = 0,
+                     noise_width: float | None = None) -> tuple[pd.DataFrame, dict]:
     """(table, meta) of ``case`` (with its ``material``) solved by the nonlocal model.
 
     ``rng = None`` gives the smoothed fields without noise (errors still written). ``slip``:
     the fraction of the moving wall's speed lost to slip on it, as in DEM runs (the flow is
     solved at (1 - slip) times the case's drive, while ``geometry_measured`` records the case's
     wall speed and the flow's velocities in the bins nearest the walls, ``v_near_low/high``).
+    ``blocks``, ``noise_width``: the table made from that many time blocks (module docstring;
+    needs ``rng``); the block table (columns block, the coordinate, the fields, block-major)
+    is ``table.attrs["blocks"]``.
     """
+    if blocks and (rng is None or blocks < 2):
+        raise ValueError(f"blocks {blocks}: need >= 2 and a random generator")
     case = validate_case(case, "synthetic case")
     flowing = copy.deepcopy(case)
     if slip:
@@ -100,7 +116,14 @@ def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
         "p": noise.p * np.abs(smooth["p"]),
     }
     values = {k: v.copy() for k, v in smooth.items()}
-    if rng is not None:
+    per_block = None
+    if blocks:
+        s = noise_width or width
+        per_block = {name: smooth[name][None, :] + err[name] * np.sqrt(blocks) * np.array(
+            [correlated_noise(centres, s, rng) for _ in range(blocks)]) for name in smooth}
+        values = {name: b.mean(axis=0) for name, b in per_block.items()}
+        err = {name: b.std(axis=0, ddof=1) / np.sqrt(blocks) for name, b in per_block.items()}
+    elif rng is not None:
         for name in values:
             values[name] = values[name] + err[name] * correlated_noise(centres, width, rng)
     material = case["material"]
@@ -118,12 +141,29 @@ def synthetic_fields(case: dict, width: float, rng: np.random.Generator | None,
     errors = {"phi_err": np.full(nbins, 0.005), "v_err": err["v"], "p_err": err["p"],
               "tau_err": err["tau"], "mu_err": mu_err, "gamma_dot_err": err["gamma_dot"],
               "I_err": inertial_err, "g_err": g_err}
+    if per_block is not None:  # the derived fields of each block, their errors from them
+        b = per_block
+        b["mu"] = b["tau"] / b["p"]
+        b["g"] = b["gamma_dot"] / b["mu"]
+        b["I"] = b["gamma_dot"] * d * np.sqrt(rho_s / b["p"])
+        b["phi"] = np.broadcast_to(columns["phi"], b["v"].shape)
+        for name in ("mu", "g", "I"):
+            errors[f"{name}_err"] = b[name].std(axis=0, ddof=1) / np.sqrt(blocks)
     table = pd.DataFrame({**columns, **errors})
+    if per_block is not None:
+        names = [c for c in ("v", "gamma_dot", "p", "tau", "mu", "I", "g", "phi")]
+        table.attrs["blocks"] = pd.DataFrame(
+            {"block": np.repeat(np.arange(blocks), nbins), coord: np.tile(centres, blocks),
+             **{c: np.asarray(b[c]).reshape(-1) for c in names}})
     dem_case = {k: v for k, v in case.items() if k != "material"}
     meta = {"case": dem_case,
             "coarse_graining": {"kernel": "gaussian", "width": width, "bins": nbins,
                                 "coordinate": coord, "span": [lo, hi], "grain_diameter": d,
-                                "rho_s": rho_s, "noise_model": "independent_fields"},
+                                "rho_s": rho_s, "noise_model": "independent_fields",
+                                **({"blocks": blocks, "block_values": {
+                                    "file": "fields_blocks.csv.gz", "n_blocks": blocks,
+                                    "fields": names, "noise_width": noise_width or width}}
+                                   if blocks else {})},
             "geometry_measured": _measured(case, lo, hi, centres, values["v"], slip),
             "synthetic": {"material": material, "noise": noise.__dict__,
                           "solver_wall_mu": profile.solver.get("wall_mu")},
@@ -153,11 +193,17 @@ def _measured(case: dict, lo: float, hi: float, centres: np.ndarray, v: np.ndarr
 
 def write_synthetic(case: dict, folder: str | Path, width: float,
                     rng: np.random.Generator | None, noise: Noise = Noise(),
-                    spacing: float = 0.25, slip: float = 0.0) -> Path:
-    """Write ``folder/<case name>/fields.csv`` and its JSON; return the CSV path."""
-    table, meta = synthetic_fields(case, width, rng, noise, spacing, slip=slip)
+                    spacing: float = 0.25, slip: float = 0.0, blocks: int = 0,
+                    noise_width: float | None = None) -> Path:
+    """Write ``folder/<case name>/fields.csv`` and its JSON (with ``blocks``: and
+    ``fields_blocks.csv.gz``); return the CSV path."""
+    table, meta = synthetic_fields(case, width, rng, noise, spacing, slip=slip, blocks=blocks,
+                                   noise_width=noise_width)
     path = Path(folder) / case["name"] / "fields.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
+    if blocks:
+        table.attrs["blocks"].to_csv(path.with_name("fields_blocks.csv.gz"), index=False,
+                                     float_format="%.10g")
     table.to_csv(path, index=False, float_format="%.10g")
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=float))
     return path

@@ -4,8 +4,12 @@
 ``case``, ``coarse_graining.width``, ``geometry_measured``, ``window.steady``; columns of the
 geometry's coordinate and ``mu``, ``p``, ``g``, ``gamma_dot``, ``v`` with ``<name>_err``) into a
 :class:`FieldProfile`: arrays in reduced units, the walls' positions, the kernel width and the
-bins that hold data. :func:`solver_case` turns it into the case the steady solver runs for it,
-under the loading measured in the run.
+bins that hold data, and, where the coarse graining wrote them (``coarse_graining.block_values``:
+``fields_blocks.csv.gz`` beside the table, docs/contracts.md), the fields' values in each time
+block (:func:`read_block_values`): the calibration's errors then come from their empirical
+covariance (continuum.xi_inverse, continuum.xi_direct) and its bootstrap resamples them
+(continuum.calibration). :func:`solver_case` turns it into the case the steady solver runs for
+it, under the loading measured in the run.
 
 Walls: plane_shear and shear_gravity at y = 0 and H, inclined_chute at z = 0 (base) and H (the
 free surface), vertical_chute at x = -W/2 and +W/2, annular_shear at r_inner and r_outer; H, W
@@ -54,6 +58,22 @@ class FieldProfile:
     # how the shear rate's noise relates to v's: coarse_graining.noise_model, default
     # kernel_derivative (coarsegrain's gamma_dot = |dv/dq|; continuum.noise_correlation)
     noise_model: str = "kernel_derivative"
+    # each time block's values of the fields (name -> (blocks, bins)), or None: the table has
+    # no block file (read_block_values)
+    blocks: dict[str, np.ndarray] | None = None
+
+    @property
+    def n_blocks(self) -> int:
+        return 0 if not self.blocks else next(iter(self.blocks.values())).shape[0]
+
+    def block_deviations(self, name: str) -> np.ndarray | None:
+        """(blocks, bins): each block's value of ``name`` less the mean over the blocks (the
+        block jackknife's deviations: their sum over the blocks is zero), or None without
+        blocks of that field."""
+        if not self.blocks or name not in self.blocks:
+            return None
+        b = self.blocks[name]
+        return b - b.mean(axis=0)
 
     @property
     def name(self) -> str:
@@ -170,12 +190,52 @@ def read_field_profile(path: str | Path) -> FieldProfile:
     cg = meta.get("coarse_graining") if isinstance(meta.get("coarse_graining"), dict) else {}
     kernel = cg.get("kernel", "gaussian")
     noise_model = cg.get("noise_model", "kernel_derivative")
+    x = table[coord].to_numpy(float)
+    blocks = read_block_values(path, meta, coord, x)
     return FieldProfile(path=path, case=case, coordinate=coord,
-                        x=table[coord].to_numpy(float), values=values, errors=errors,
+                        x=x, values=values, errors=errors,
                         width=float(width) * d, d=d, rho_s=rho_s,
                         walls=walls_of(case, measured), polar=case["geometry"] == "annular_shear",
                         steady=steady if isinstance(steady, bool) else None, measured=measured,
-                        kernel=kernel, noise_model=noise_model)
+                        kernel=kernel, noise_model=noise_model, blocks=blocks)
+
+
+def read_block_values(path: str | Path, meta: dict, coord: str, x: np.ndarray
+                      ) -> dict[str, np.ndarray] | None:
+    """The fields' values in each time block of the field table ``path`` (fields.json's
+    ``coarse_graining.block_values``: ``file`` beside the table, ``n_blocks``, ``fields``; rows
+    block-major, docs/contracts.md), as name -> (blocks, bins); None where the table declares
+    none or has fewer than 2 blocks. FieldTableError (file and key named) for a declared file
+    that is missing, unreadable, or whose bins are not the table's."""
+    cg = meta.get("coarse_graining") if isinstance(meta.get("coarse_graining"), dict) else {}
+    spec = cg.get("block_values")
+    if spec is None:
+        return None
+    meta_path = Path(path).with_suffix(".json")
+    if not isinstance(spec, dict) or not isinstance(spec.get("file"), str) \
+            or not isinstance(spec.get("n_blocks"), int) or isinstance(spec["n_blocks"], bool):
+        raise FieldTableError(f"{meta_path}: coarse_graining.block_values = {spec!r}: need "
+                              "{file: NAME, n_blocks: N, fields: [...]}")
+    nb = spec["n_blocks"]
+    if nb < 2:
+        return None
+    file = Path(path).parent / spec["file"]
+    try:
+        table = pd.read_csv(file)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError,
+            EOFError) as exc:
+        raise FieldTableError(f"{file}: cannot read the block values that "
+                              f"{meta_path.name} declares ({exc})") from None
+    names = [c for c in spec.get("fields", []) if c in table.columns]
+    if coord not in table.columns or len(table) != nb * x.size:
+        raise FieldTableError(f"{file}: need column '{coord}' and {nb} blocks x {x.size} bins "
+                              f"= {nb * x.size} rows (coarse_graining.block_values), got "
+                              f"{len(table)} rows, columns {', '.join(table.columns)}")
+    q = table[coord].to_numpy(float).reshape(nb, x.size)
+    if not np.allclose(q, x[None, :], rtol=1e-8, atol=1e-9 * max(1.0, float(np.nanmax(
+            np.abs(x))))):
+        raise FieldTableError(f"{file}: its bins ({coord}) are not those of {Path(path).name}")
+    return {c: table[c].to_numpy(float).reshape(nb, x.size) for c in names}
 
 
 def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> tuple[dict, str]:

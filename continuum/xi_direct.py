@@ -26,6 +26,19 @@ local law's parameter errors are added by propagation (numerical dA/d(mu_s, b, .
 
 The free exponent: xi = C d |mu - mu_s|^(-nu) sqrt(shape) <=> |mu - mu_s|^(2 nu) (g - g_loc) /
 shape = C^2 d^2 lap g, fitted the same way (two parameters, sandwich covariance).
+
+Tables with time blocks (``coarse_graining.block_values``; FieldProfile.blocks): the sandwich's
+meat uses their empirical covariance instead of the kernel model, as the inverse fit does
+(continuum.xi_inverse, module docstring: the linearised block jackknife). The residuals r are
+linear in the table's g, mu and p to first order, dr = J_g dg + J_mu dmu + J_p dp, so block b's
+deviations from the blocks' mean (dg_b, dmu_b, dp_b) give dr_b, and
+
+    B = sum_tables sum_b (J^T W dr_b)(J^T W dr_b)^T / (nb (nb - 1)),
+
+which also holds the correlation between g, mu and p (g = gamma_dot / mu: strongly correlated
+with mu) that the kernel model leaves out. The masks (significance of g - g_loc and lap g) and
+xi_err keep the kernel model; ``noise_covariance`` per case says which meat each table got and
+``error_statistical_kernel`` is A's error with the kernel model for every table.
 """
 
 from __future__ import annotations
@@ -123,6 +136,24 @@ class TableExtraction:
     base_reason: np.ndarray  # object array: "" where the bin may be used
     dlng_dx: np.ndarray  # g'/g from the local fit
     dmu_dx: np.ndarray  # mu' from the same local fit applied to mu
+    # time blocks' deviations from their mean of g, mu, p ((nb, n) each; 0 at invalid bins),
+    # or None: the kernel model's covariance (module docstring)
+    block_dev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+MIN_BLOCKS = 5  # time blocks below which a table's empirical covariance is not used
+
+
+def block_deviations(profile: FieldProfile, valid: np.ndarray):
+    """(dg_b, dmu_b, dp_b), (nb, n) each, zero at the bins that are not ``valid``; None without
+    usable blocks (fewer than MIN_BLOCKS, a field missing, or a non-finite value at a valid
+    bin)."""
+    devs = [profile.block_deviations(name) for name in ("g", "mu", "p")]
+    if any(d is None for d in devs) or profile.n_blocks < MIN_BLOCKS:
+        return None
+    if not all(np.isfinite(d[:, valid]).all() for d in devs):
+        return None
+    return tuple(np.where(valid[None, :], d, 0.0) for d in devs)
 
 
 def prepare_table(profile: FieldProfile, opts: DirectOptions) -> TableExtraction:
@@ -152,7 +183,7 @@ def prepare_table(profile: FieldProfile, opts: DirectOptions) -> TableExtraction
     with np.errstate(divide="ignore", invalid="ignore"):
         dlng = (G1 @ g) / ghat
     return TableExtraction(profile, ghat, Glap @ g, G0, Glap, cov("g"), cov("mu"), cov("p"),
-                           reason, dlng, G1 @ mu)
+                           reason, dlng, G1 @ mu, block_deviations(profile, valid))
 
 
 @dataclass
@@ -264,13 +295,19 @@ def _standardised(theta, tables, sets, used, fit_nu: bool) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _fit(tables, sets, used, fit_nu: bool, start):
-    """Effective-variance fit of beta (= A^2 or C^2) [and nu]; sandwich covariance."""
+def _fit(tables, sets, used, fit_nu: bool, start, noise: str = "auto"):
+    """Effective-variance fit of beta (= A^2 or C^2) [and nu]; sandwich covariance
+    (:func:`_sandwich`)."""
     lower = [0.0, 0.0] if fit_nu else [0.0]
     upper = [np.inf, 3.0] if fit_nu else [np.inf]
     result = least_squares(_standardised, start, bounds=(lower, upper), x_scale="jac",
                            args=(tables, sets, used, fit_nu), xtol=1e-12, ftol=1e-12)
-    theta = result.x
+    return result.x, _sandwich(result.x, tables, sets, used, fit_nu, noise)
+
+
+def _sandwich(theta, tables, sets, used, fit_nu: bool, noise: str = "auto") -> np.ndarray:
+    """H^-1 B H^-1 at ``theta``; B from each table's time blocks where it has them (``noise``
+    ``auto``) or from the kernel model (``kernel``, or a table without blocks)."""
     beta, nu = theta[0], (theta[1] if fit_nu else 0.5)
     H = np.zeros((theta.size, theta.size))
     B = np.zeros_like(H)
@@ -286,9 +323,16 @@ def _fit(tables, sets, used, fit_nu: bool, start):
         J = np.column_stack(cols)
         WJ = W[:, None] * J
         H += J.T @ WJ
-        B += WJ.T @ _full_covariance(t, J_g, jm, jp, idx) @ WJ
+        if noise == "auto" and t.block_dev is not None:
+            dg, dmu, dp = t.block_dev
+            dr = dg @ J_g.T + dmu[:, idx] * jm + dp[:, idx] * jp  # (nb, points)
+            projected = dr @ WJ
+            nb = dg.shape[0]
+            B += projected.T @ projected / (nb * (nb - 1))
+        else:
+            B += WJ.T @ _full_covariance(t, J_g, jm, jp, idx) @ WJ
     Hinv = np.linalg.pinv(H)
-    return theta, Hinv @ B @ Hinv
+    return Hinv @ B @ Hinv
 
 
 def _start_A2(sets, used) -> float:
@@ -349,6 +393,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
                                     "contradict the model's sign (g - g_loc vs lap g)")
     A = math.sqrt(a2)
     var_A = var_a2 / (4 * a2)
+    var_A_kernel = float(_sandwich(theta, tables, sets, used, False, "kernel")[0, 0]) / (4 * a2)
     theta, cov_nu = _fit(tables, sets, used, True, np.array([a2, 0.5]))
     law_var = nu_law_var = 0.0
     if param_cov and param_cov.get("params"):
@@ -382,6 +427,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         "error": math.sqrt(var_A + law_var),
         "error_statistical": math.sqrt(var_A),
         "error_from_local_law": math.sqrt(law_var),
+        "error_statistical_kernel": math.sqrt(var_A_kernel),
+        "noise_covariance": {t.profile.name: ("blocks" if t.block_dev is not None else "kernel")
+                             for t in tables},
         "n_points": n_used,
         "n_points_per_case": {t.profile.name: int(u.sum()) for t, u in zip(tables, used,
                                                                             strict=True)},
@@ -389,8 +437,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
                  else "xi = A d / sqrt|mu - mu_s|"),
         "method": ("weighted least squares of |mu - mu_s| (g - g_loc) / shape = A^2 d^2 lap g "
                    "over the used points; lap g from local weighted quadratic fits over "
-                   f"{opts.window:g} kernel widths; sandwich variance with kernel-correlated "
-                   "bins (exp(-dx^2/4w^2)); local-law errors propagated"),
+                   f"{opts.window:g} kernel widths; sandwich variance with the covariance of "
+                   "the tables' time blocks (where they have them; noise_covariance) or "
+                   "kernel-correlated bins (exp(-dx^2/4w^2)); local-law errors propagated"),
         "masks": {"wall_margin_kernel_widths": opts.wall_margin, "significance_z": opts.z,
                   "window_kernel_widths": opts.window},
         "xi_over_kernel_width_median": xi_over_w,

@@ -46,7 +46,32 @@ between bins, taken from the coarse-graining kernel (continuum.noise_correlation
 autocorrelation for v; for the shear rate, the derivative structure of coarsegrain's
 gamma_dot = |dv/dq|, or independent fields for tables that declare
 ``coarse_graining.noise_model: independent_fields``), cases independent. For independent bins
-(C = identity, factor 1) it is the Gauss-Newton (J^T J)^-1. ``error_curvature`` beside it is
+(C = identity, factor 1) it is the Gauss-Newton (J^T J)^-1.
+
+Where a table carries its time blocks (``coarse_graining.block_values``, read into
+FieldProfile.blocks), C is instead their empirical covariance -- the real noise of a DEM table is
+correlated over a longer distance than the kernel (docs/calibration.md, Uncertainty), which the
+kernel model cannot see. Derivation (the linearised block jackknife): the table's fields are
+time means over nb blocks, f = (1/nb) sum_b f_b (up to the ratio-of-means and the trailing
+partial block), and its errors err = sd_b(f_b) / sqrt(nb). The error-weighted residuals depend
+on the data through e = [(v_m - v) / v_err; (ln max(gd_m, f) - ln max(gd, f)) gd / gd_err]; to
+first order in the data's noise de = -u with u = [dv / v_err; dgd / gd_err] (the log-rate term
+d ln gd x gd / gd_err = dgd / gd_err where the rate is above the floor f; below it the residual
+does not depend on the data: 0). Block b's deviation from the blocks' mean,
+u_b = [(v_b - <v_b>) / v_err; (gd_b - <gd_b>) / gd_err], is one draw of nb times the noise of
+the mean's contribution, so cov(e) = sum_b u_b u_b^T / (nb (nb - 1)) (the jackknife/
+standard-error estimate: its diagonal is exactly 1, the table's own errors), and the meat of
+a case with the scale s = sqrt(n_eff / n) in its rows of J is
+
+    s^2 J_c^T cov(e) J_c = s^2 sum_b (J_c^T u_b)(J_c^T u_b)^T / (nb (nb - 1)),
+
+a p x p sum that needs no n x n matrix (cov(e) has rank nb - 1 < n; the sandwich needs only its
+projection on the p columns of J). Estimating C from nb blocks makes the variance itself
+uncertain by about sqrt(2 / (nb - 1)) (25 % for 33 blocks). Cases without blocks (or with fewer
+than MIN_BLOCKS, or blocks with a non-finite value at a used bin) keep the kernel model; each
+case's ``noise_correlation`` says which C it got, and ``error_statistical_kernel`` is A's
+sandwich error with the kernel model for every case, for comparison. ``error_curvature`` beside
+it is
 sqrt(2 / Phi''(A)) of the n_eff-scaled objective (its Delta Phi = 1 interval), which
 under-covers: the n_eff count is a rough stand-in for the correlation (docs/calibration.md,
 Uncertainty). Errors of the local law's parameters when they are held fixed (taken from the
@@ -73,6 +98,8 @@ from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case
 from continuum.noise_correlation import KERNELS, NOISE_MODELS, velocity_rate_correlation
 from continuum.steady import solve
+
+MIN_BLOCKS = 5  # time blocks below which a table's empirical covariance is not used
 
 
 class InverseFitError(ValueError):
@@ -111,6 +138,10 @@ class CaseData:
     drive_scale: float = 1.0  # drive "fitted": the solved drive / the measured wall drive
     shift: float = 0.0  # drive "fitted": the fixed wall's slip (v, or Omega for the annulus)
     drive_key: str | None = None  # the loading key scaled by drive_scale (None: no wall drive)
+    # the time blocks' deviations u_b of the error-weighted data [v; gamma_dot] (nb, 2n), or
+    # None: C from the kernel model (module docstring)
+    block_deviations: np.ndarray | None = None
+    kernel_correlation: str = ""  # what the kernel model's corr is
 
 
 def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
@@ -143,8 +174,30 @@ def prepare_case(profile: FieldProfile, opts: InverseOptions) -> CaseData:
     corr, what = velocity_rate_correlation(x, profile.kernel, profile.width, profile.noise_model,
                                            rate_sign(profile, used), profile.polar)
     drive_key = VELOCITY_DRIVE.get(profile.geometry) if opts.drive == "fitted" else None
-    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), corr, what,
-                    drive_key=drive_key)
+    deviations, blocks_what = block_deviations(profile, used, floor)
+    return CaseData(profile, used, floor, math.sqrt(n_eff / used.sum()), corr,
+                    blocks_what or what, drive_key=drive_key, block_deviations=deviations,
+                    kernel_correlation=what)
+
+
+def block_deviations(profile: FieldProfile, used: np.ndarray, floor: float
+                     ) -> tuple[np.ndarray | None, str]:
+    """(u_b for every time block, (nb, 2n): [(v_b - <v_b>) / v_err; (gd_b - <gd_b>) / gd_err,
+    0 where the table's rate is below ``floor``] at the ``used`` bins; what C it gives), or
+    (None, "") where the table has no usable blocks (module docstring)."""
+    dv = profile.block_deviations("v")
+    dg = profile.block_deviations("gamma_dot")
+    nb = profile.n_blocks
+    if dv is None or dg is None or nb < MIN_BLOCKS:
+        return None, ""
+    dv, dg = dv[:, used], dg[:, used]
+    if not (np.isfinite(dv).all() and np.isfinite(dg).all()):
+        return None, ""
+    above = profile.values["gamma_dot"][used] > floor
+    u = np.concatenate([dv / profile.errors["v"][used],
+                        np.where(above, dg / profile.errors["gamma_dot"][used], 0.0)], axis=1)
+    return u, (f"empirical covariance of the table's {nb} time blocks (linearised block "
+               "jackknife; coarse_graining.block_values)")
 
 
 def rate_sign(profile: FieldProfile, used: np.ndarray) -> np.ndarray:
@@ -157,16 +210,25 @@ def rate_sign(profile: FieldProfile, used: np.ndarray) -> np.ndarray:
     return np.where(slope < 0, -1.0, 1.0)
 
 
-def sandwich(J: np.ndarray, cases: list[CaseData]) -> np.ndarray:
+def sandwich(J: np.ndarray, cases: list[CaseData], noise: str = "auto") -> np.ndarray:
     """(J^T J)^-1 J^T C J (J^T J)^-1 for residuals ordered case by case as
     :meth:`Problem.case_residuals` writes them (module docstring); LinAlgError when J^T J is
-    singular."""
+    singular. ``noise``: ``auto`` (C of a case with time blocks their empirical covariance,
+    else the kernel model) or ``kernel`` (the kernel model for every case)."""
+    if noise not in ("auto", "kernel"):
+        raise ValueError(f"noise {noise!r}: must be auto or kernel")
     bread = np.linalg.inv(J.T @ J)
     meat = np.zeros_like(bread)
     start = 0
     for c in cases:
         rows = J[start:start + c.corr.shape[0]]
-        meat += c.scale**2 * rows.T @ c.corr @ rows
+        u = c.block_deviations
+        if noise == "auto" and u is not None:
+            nb = u.shape[0]
+            projected = u @ rows  # (nb, p): J_c^T u_b per block
+            meat += c.scale**2 * projected.T @ projected / (nb * (nb - 1))
+        else:
+            meat += c.scale**2 * rows.T @ c.corr @ rows
         start += c.corr.shape[0]
     if start != J.shape[0]:
         raise ValueError(f"sandwich: {J.shape[0]} residuals, the cases hold {start}")
@@ -403,8 +465,10 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         # marginal over the drives
         cov = sandwich(J_all, cases)[:theta.size, :theta.size]
         error = math.sqrt(cov[0, 0]) if cov[0, 0] > 0 else math.inf
+        kernel_var = sandwich(J_all, cases, "kernel")[0, 0]
+        error_kernel = math.sqrt(kernel_var) if kernel_var > 0 else math.inf
     except np.linalg.LinAlgError:
-        gauss_newton, cov, error = None, None, math.inf
+        gauss_newton, cov, error, error_kernel = None, None, math.inf, math.inf
     law_var = 0.0
     law_fixed = [n for n in (param_cov or {}).get("params", []) if n not in free]
     if law_fixed and gauss_newton is not None:
@@ -429,9 +493,13 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "error_statistical": error,
         "error_curvature": error_curvature,
         "error_from_local_law": math.sqrt(law_var),
-        "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C the residuals' "
-                         "kernel correlation per case (continuum.xi_inverse); error_curvature: "
-                         "Delta Phi = 1 of the n_eff-scaled objective"),
+        "error_statistical_kernel": error_kernel,
+        "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C per case the "
+                         "empirical covariance of its time blocks where the table has them "
+                         "(linearised block jackknife), else the residuals' kernel correlation "
+                         "(cases.<case>.noise_correlation; continuum.xi_inverse); "
+                         "error_statistical_kernel: the same with the kernel model for every "
+                         "case; error_curvature: Delta Phi = 1 of the n_eff-scaled objective"),
         "objective_min": f0,
         "n_bins": n_bins,
         "objective_scan": {"A": [float(a) for a in grid], "objective": [float(p) for p in phi],
@@ -441,6 +509,9 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "cases": {c.profile.name: {"rate_floor": c.floor, "n_bins": int(c.used.sum()),
                                    "independent_fraction": c.scale**2,
                                    "noise_correlation": c.correlation,
+                                   "noise_covariance": ("blocks" if c.block_deviations
+                                                        is not None else "kernel"),
+                                   "n_blocks": c.profile.n_blocks,
                                    "loading": c.loading_source}
                   | ({"drive_scale": c.drive_scale, "slip_fraction": 1.0 - c.drive_scale}
                      if c.drive_key else {})
@@ -480,11 +551,13 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     that makes the steady solver's profiles fit this run's, with the law and A held at
     ``params`` (mu_s, b | mu_2, I_0, A: the calibrated values). Same misfit as
     :func:`fit_inverse` on this case alone; errors from the same sandwich covariance
-    (:func:`sandwich`: the residuals' kernel correlation, module docstring).
+    (:func:`sandwich`: C the empirical covariance of the table's time blocks where it has
+    them, else the residuals' kernel correlation, module docstring).
 
-    Returns {boundary: {"value", "error", "at_bound"}}, ``objective_min``, ``n_bins``,
-    ``A`` (held), ``rate_floor``. Raises InverseFitError when the case has too few bins or an
-    unknown boundary is named.
+    Returns {boundary: {"value", "error", "error_kernel" (the kernel model's C), "at_bound"}},
+    ``objective_min``, ``n_bins``, ``A`` (held), ``rate_floor``, ``noise_correlation`` (which C:
+    the table's time blocks where it has them). Raises InverseFitError when the case has too
+    few bins or an unknown boundary is named.
     """
     if "A" not in params:
         raise InverseFitError("fit_wall_fluidity needs A among the parameters (held fixed)")
@@ -507,16 +580,19 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     try:
         cov = sandwich(jac, [data])  # marginal over the fitted drive
         errors = np.sqrt(np.maximum(np.diag(cov)[:len(free)], 0.0))
+        kernel = np.sqrt(np.maximum(np.diag(sandwich(jac, [data], "kernel"))[:len(free)], 0.0))
     except np.linalg.LinAlgError:
-        errors = np.full(len(free), math.inf)
+        errors = kernel = np.full(len(free), math.inf)
     out: dict = {}
     for k, boundary in enumerate(boundaries):
         value = float(theta[k])
         out[boundary] = {"value": value, "error": float(errors[k]),
+                         "error_kernel": float(kernel[k]),
                          "at_bound": bool(value <= lower[k] * 1.0001 + 1e-12
                                           or value >= upper[k] * 0.9999)}
     out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
-                "A": float(params["A"]), "rate_floor": data.floor})
+                "A": float(params["A"]), "rate_floor": data.floor,
+                "noise_correlation": data.correlation})
     if data.drive_key:
         out["drive_scale"] = data.drive_scale
     if opts.drive == "fitted":

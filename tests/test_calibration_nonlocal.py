@@ -308,3 +308,55 @@ def test_cli_both_methods_and_bad_option(tmp_path):
     bad = subprocess.run(cmd + ["--nonlocal-cases", "nope"], capture_output=True, text=True,
                          check=False)
     assert bad.returncode == 2 and "--nonlocal-cases 'nope'" in bad.stderr
+
+
+def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_kernel(tmp_path):
+    """Synthetic annulus (w = 0.5 d) made from 20 time blocks whose noise is correlated over
+    s = 1.5 d = 3 w (exp(-dx^2 / 4 s^2); the real DEM noise's effective width at w = 0.5 d is
+    1.2 - 1.7 d, docs/calibration.md), fields independent; the table's errors the blocks'
+    standard errors. The kernel model (correlation over w) understates A's error; the
+    empirical covariance of the blocks (the linearised block jackknife) gives the spread of A
+    over seeds.
+
+    Measured on these 40 seeds (400 .. 439; default fitted drive, A alone, law at its true
+    values, 201 solver nodes): spread of A 0.00580; rms block-C error 0.00609 (spread / error
+    0.95); rms kernel-C error 0.00455 (1.27); 2-sigma coverage 37/40 (block C), 35/40 (kernel
+    C); on seeds 300 .. 339: 0.00677, 0.00635 (1.07), 0.00470 (1.44), 37/40 and 34/40.
+    Thresholds: the spread's own estimate over 40 seeds is good to about 1 / sqrt(78) = 11 %,
+    so spread / block error within 0.75 .. 1.33 (about 2.5 of those) and spread / kernel error
+    > 1.1; the two errors come from the same tables, so their ratio is sharp: kernel / block
+    < 0.85 (measured 0.75 and 0.74); block-C coverage >= 34 of 40 (an interval of 94 %
+    coverage -- a t-like interval from 20 blocks -- passes with probability 0.97)."""
+    from continuum.xi_inverse import prepare_case
+
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    opts = InverseOptions(nodes=201)
+    values, block_err, kernel_err = [], [], []
+    for seed in range(40):
+        rng = np.random.default_rng(400 + seed)
+        path = write_synthetic(ANNULAR, tmp_path / str(seed), 0.5, rng, NOISE, blocks=20,
+                               noise_width=1.5)
+        profile = read_field_profile(path)
+        fit = fit_inverse([profile], "linear", params, opts=opts)
+        assert fit["cases"]["annular"]["noise_covariance"] == "blocks"
+        assert fit["cases"]["annular"]["n_blocks"] == 20
+        values.append(fit["value"])
+        block_err.append(fit["error_statistical"])
+        kernel_err.append(fit["error_statistical_kernel"])
+    # the empirical covariance of the error-weighted v has unit diagonal (the table's errors)
+    u = prepare_case(profile, opts).block_deviations
+    n = u.shape[1] // 2
+    np.testing.assert_allclose(np.sum(u[:, :n] ** 2, axis=0) / (20 * 19), 1.0, rtol=1e-6)
+    values, block_err, kernel_err = map(np.array, (values, block_err, kernel_err))
+    spread = float(np.std(values, ddof=1))
+    rms_block = float(np.sqrt(np.mean(block_err**2)))
+    rms_kernel = float(np.sqrt(np.mean(kernel_err**2)))
+    inside = int(np.sum(np.abs(values - TRUE["A"]) < 2 * block_err))
+    inside_kernel = int(np.sum(np.abs(values - TRUE["A"]) < 2 * kernel_err))
+    print(f"spread {spread:.5f}, block-C {rms_block:.5f}, kernel-C {rms_kernel:.5f}, "
+          f"coverage {inside}/40 (kernel C {inside_kernel}/40)")
+    assert abs(np.mean(values) - TRUE["A"]) < 3 * spread / np.sqrt(40)
+    assert 0.75 < spread / rms_block < 1.33
+    assert spread / rms_kernel > 1.1
+    assert rms_kernel / rms_block < 0.85
+    assert inside >= 34

@@ -7,7 +7,8 @@ mu_s, b, A (and a known wall fluidity g_w, a known F(phi)), and on a small real 
   ``kinematic g`` in xi.csv) and still returns A;
 * wall layers in plane shear: the cosh fit's l equals the NGF xi of the run and A_wall = A, the
   per-run inverse fit returns the wall fluidity g_w that made the table;
-* the parametric bootstrap's spread of mu_s, b, A, nu agrees with the reported errors;
+* the parametric bootstrap's spread of mu_s, b, A, nu agrees with the reported errors; the
+  block bootstrap of a real DEM table's time blocks agrees with its block-covariance error;
 * with ``method='both'``, a method that refuses the tables is flagged and the other's A used;
 * a small real DEM annulus gives a finite A with an interval by both methods.
 """
@@ -262,3 +263,40 @@ def test_real_dem_annulus_gives_A_by_both_methods(long_annular_run, tmp_path):
     assert cal["A_inverse"]["single_case"] is True
     assert cal["A"] == cal["A_inverse"]["value"] and cal["A_method"] == "inverse"
     assert "A_comparison" in cal
+
+
+@pytest.mark.dem
+def test_block_bootstrap_of_a_real_dem_table(long_annular_run, tmp_path):
+    """The tiny DEM annulus (long_annular_run) coarse-grained at w = 0.5 d, 56 bins, with its
+    time blocks (5 blocks of 8 frames: the window holds 41 frames): A's error from the blocks'
+    empirical covariance (the linearised block jackknife), and ``--bootstrap`` resamples the
+    blocks (kind ``block``) and re-fits. Measured (law held at mu_s = 0.26, b = 0.9, inverse
+    fit, seed 1): A = 0.758, block-C error 0.172, kernel-C error 0.116; bootstrap spread over
+    30 replicates 0.253 (1.47 times the block-C error: with 5 blocks A's error is 23 % of A
+    and the fit is not linear over it; and a spread from 5 blocks is itself good to about
+    sqrt(1 / (2 x 4)) = 35 %). Stated factor: the spread within 0.5 .. 2.5 times the block-C
+    error; replicates centred on the table's A within 3 spreads / sqrt(N)."""
+    from coarsegrain.pipeline import coarse_grain_widths, write_fields
+    from continuum.case import load_case
+
+    case = load_case(long_annular_run / "case.yaml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        [(table, meta, blocks)] = coarse_grain_widths(
+            [long_annular_run], case, kernel="gaussian", widths=[0.5], bins=56, blocks=True)
+    path, _ = write_fields(table, meta, tmp_path / "fields.csv", blocks)
+    cal = calibrate([path], fixed={"mu_s": 0.26, "b": 0.9}, method="inverse", bootstrap=20,
+                    bootstrap_seed=1)
+    inverse, boot = cal["A_inverse"], cal["bootstrap"]
+    nb = meta["coarse_graining"]["blocks"]
+    print("A", inverse["value"], "block-C", inverse["error_statistical"], "kernel-C",
+          inverse["error_statistical_kernel"], "bootstrap", boot["A"], boot["ratio"])
+    assert nb >= 5 and boot["kind"] == "block" and boot["n_blocks"] == {case["name"]: nb}
+    assert inverse["cases"][case["name"]]["noise_covariance"] == "blocks"
+    assert inverse["cases"][case["name"]]["n_blocks"] == nb
+    assert boot["n_failed"] == 0 and len(boot["samples"]["A"]) == 20
+    error = inverse["error_statistical"]
+    assert 0 < error < 0.5 * inverse["value"]
+    assert boot["reported"]["A"] == pytest.approx(inverse["error"])
+    assert 0.5 < boot["A"] / error < 2.5
+    assert abs(boot["mean"]["A"] - inverse["value"]) < 3 * boot["A"] / math.sqrt(20)
