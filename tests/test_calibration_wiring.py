@@ -272,7 +272,8 @@ def test_block_bootstrap_of_a_real_dem_table(long_annular_run, tmp_path):
     empirical covariance (the linearised block jackknife), and ``--bootstrap`` resamples the
     blocks (kind ``block``) and re-fits. Measured (law held at mu_s = 0.26, b = 0.9, inverse
     fit, seed 1): A = 0.758, block-C error 0.172, kernel-C error 0.116; bootstrap spread over
-    30 replicates 0.253 (1.47 times the block-C error: with 5 blocks A's error is 23 % of A
+    the test's 20 replicates 0.202 (1.17 times the block-C error), over 30 replicates 0.253
+    (1.47: with 5 blocks A's error is 23 % of A
     and the fit is not linear over it; and a spread from 5 blocks is itself good to about
     sqrt(1 / (2 x 4)) = 35 %). Stated factor: the spread within 0.5 .. 2.5 times the block-C
     error; replicates centred on the table's A within 3 spreads / sqrt(N)."""

@@ -45,7 +45,8 @@ rule dem:
     params:
         outdir=lambda wildcards: f"{case_dir(wildcards.case)}/dem",
         derived=lambda wildcards: " ".join(
-            f"{case_dir(wildcards.case)}/fields.{ext}" for ext in ("csv", "json")
+            f"{case_dir(wildcards.case)}/fields{ext}"
+            for ext in (".csv", ".json", "_blocks.csv.gz")
         ),
         check=os.path.join(SCRIPTS, "check_manifest.py"),
     shell:
