@@ -4,11 +4,12 @@
 rule calibrate:
     # The local mu(I) law fitted to the bulk of the homogeneous (plane-shear) calibration runs
     # (calibration.cases, --local-cases) and the nonlocal amplitude A measured on the fields of
-    # every case (docs/calibration.md); xi.csv of the direct extraction beside the JSON.
+    # every case (docs/calibration.md); xi.csv of the direct extraction beside the JSON. Each
+    # table's time blocks (fields_blocks.csv.gz, the coarsegrain rule's) are read beside it where
+    # its fields.json declares them (the errors' covariance, --bootstrap); tables without them
+    # (older, or made elsewhere) still calibrate, on the kernel noise model.
     input:
         fields=expand(f"{R}/cases/{{case}}/fields.csv", case=CASES),
-        # each table's time blocks (read beside it: the errors' covariance, --bootstrap)
-        blocks=expand(f"{R}/cases/{{case}}/fields_blocks.csv.gz", case=CASES),
     output:
         f"{R}/calibration.json",
     log:
