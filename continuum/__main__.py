@@ -306,8 +306,9 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")
     parser.add_argument("--bootstrap", type=_at_least(0), default=0, metavar="N",
-                        help="parametric bootstrap with N replicates of the tables: the "
-                        "spread of mu_s, b, A, nu, g_w beside the reported errors")
+                        help="bootstrap with N replicates of the tables (of their time "
+                        "blocks where every table has them, else parametric): the spread of "
+                        "mu_s, b, A, nu, g_w beside the reported errors")
     parser.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED")
 
 
