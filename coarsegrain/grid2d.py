@@ -348,9 +348,9 @@ def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
     per (x, y) bin), and ``<stem>.json`` with the metadata."""
     from pathlib import Path
 
-    from granular_case.io import atomic_write, write_json
+    from granular_case.io import atomic_write, write_json, write_table_csv
 
-    from .pipeline import write_table_csv
+    from .pipeline import FLOAT_FORMAT
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -358,7 +358,7 @@ def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
         gx, gy = np.meshgrid(xc, yc, indexing="ij")
         table = {axes[0]: gx.ravel(), axes[1]: gy.ravel(),
                  **{k: v.ravel() for k, v in fields.items()}}
-        atomic_write(out, lambda f: write_table_csv(f, table))
+        atomic_write(out, lambda f: write_table_csv(f, table, FLOAT_FORMAT))
     else:
         if out.suffix not in GRID_SUFFIXES:
             raise DumpError(f"{out}: output must end in {' or '.join(GRID_SUFFIXES)}")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import csv
 import json
 import math
 import sys
@@ -13,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_case.io import atomic_write, write_json
+from granular_case.io import atomic_write, write_json, write_table_csv
 
 from .foreign import DEFAULT_CHECK_FRAMES, FrameChecks, OwnRun, time_step, units_string
 from .geometry import profile_geometry
@@ -301,29 +300,13 @@ def _table(coord: str, centres, mean: dict, err: dict) -> dict[str, np.ndarray]:
 FLOAT_FORMAT = "%.10g"  # the field table's numbers: 10 significant digits, NaN an empty field
 
 
-def write_table_csv(f, columns) -> None:
-    """Write ``columns`` (name -> 1D array, or a DataFrame) to the text file ``f`` as CSV: a
-    header line, then one line per row, floats as :data:`FLOAT_FORMAT`, NaN as an empty field
-    (byte for byte what ``DataFrame.to_csv(f, index=False, float_format="%.10g")`` writes)."""
-    names = list(columns)
-    text = []
-    for name in names:
-        col = np.asarray(columns[name])
-        if col.dtype.kind == "f":
-            text.append(["" if x != x else FLOAT_FORMAT % x for x in col.tolist()])
-        else:
-            text.append([str(x) for x in col.tolist()])
-    writer = csv.writer(f, lineterminator="\n")
-    writer.writerow(names)
-    writer.writerows(zip(*text, strict=True))
-
-
 def write_fields(table, meta: dict, out: str | Path) -> tuple[Path, Path]:
-    """Write ``out`` (CSV: :func:`write_table_csv`) and the JSON of the same stem beside it,
-    each via a temporary name; ``table``: a dict of columns or a DataFrame."""
+    """Write ``out`` (CSV: :func:`granular_case.io.write_table_csv`, :data:`FLOAT_FORMAT`) and
+    the JSON of the same stem beside it, each via a temporary name; ``table``: a dict of columns
+    or a DataFrame."""
     out = Path(out)
     js = out.with_suffix(".json")
-    atomic_write(out, lambda f: write_table_csv(f, table))
+    atomic_write(out, lambda f: write_table_csv(f, table, FLOAT_FORMAT))
     write_json(js, meta)
     return out, js
 

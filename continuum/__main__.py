@@ -217,9 +217,10 @@ def near_wall_drive(geometry: str, measured: dict, meta_path: Path) -> float:
 def near_wall_shift(table, geometry: str, coordinate: str, measured: dict,
                     meta_path: Path) -> None:
     """Add the fixed wall's near-wall DEM velocity to a ``--drive near_wall`` profile's v, in
-    place: plane/shear_gravity/inclined chute v += v_near_low; annular (rigid rotation at the
-    outer bin's angular velocity) v += r v_near_high / r_near_high; vertical chute v += the mean of
-    the two walls' near-wall velocities (the model's v is 0 at both walls)."""
+    place (``table``: a profile's ``columns``, or a DataFrame): plane/shear_gravity/inclined
+    chute v += v_near_low; annular (rigid rotation at the outer bin's angular velocity) v += r
+    v_near_high / r_near_high; vertical chute v += the mean of the two walls' near-wall velocities
+    (the model's v is 0 at both walls)."""
     low = _measured(measured, "v_near_low", meta_path, "--drive near_wall")
     high = _measured(measured, "v_near_high", meta_path, "--drive near_wall")
     if geometry == "annular_shear":
@@ -240,7 +241,7 @@ def run_solve(args: argparse.Namespace) -> int:
         case = dem_solver_case(case, args.dem_fields, calibration, args.drive, args.calibration)
     elif calibration is not None:
         case = apply_calibration(case, calibration, args.calibration)
-    from continuum.steady import solve  # (numpy, scipy, pandas: once the input is read)
+    from continuum.steady import solve  # (numpy; scipy.linalg at the first nonlocal solve)
 
     profile = solve(case, model=args.model, nodes=args.nodes)
     if args.calibration:
@@ -250,7 +251,7 @@ def run_solve(args: argparse.Namespace) -> int:
         profile.meta["solver"]["drive"] = args.drive
         if args.drive == "near_wall":
             measured, meta_path = read_geometry_measured(args.dem_fields)
-            near_wall_shift(profile.table, case["geometry"],
+            near_wall_shift(profile.columns, case["geometry"],
                             GEOMETRIES[case["geometry"]].coordinate, measured, meta_path)
             profile.meta["solver"]["near_wall_shift"] = (
                 "v + the DEM's near-wall velocity of the fixed wall(s) (continuum.__main__."

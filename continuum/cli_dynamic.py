@@ -23,7 +23,7 @@ import numpy as np
 
 from continuum.dynamic import relax, setup_from_case
 from continuum.hstop import hstop_analytic_bc, hstop_case, hstop_numeric
-from continuum.steady import UNITS, Profile, _State, _table, solve
+from continuum.steady import UNITS, Profile, _columns, _State, solve
 from granular_case.case import CaseError, load_case
 
 # --- hstop -------------------------------------------------------------------------------------
@@ -70,7 +70,7 @@ def run_evolve(args: argparse.Namespace) -> int:
     material, x = problem.material, problem.x
     if args.g0 == "steady":
         steady = steady or solve(case, "nonlocal", args.nodes)
-        g0 = steady.table["g"].to_numpy()
+        g0 = steady.columns["g"]
     else:
         g0 = material.local_fluidity(problem.mu, problem.p)
     result = relax(problem, g0, t0=args.t0, dt=args.dt, growth=args.growth, t_end=args.t_end,
@@ -97,7 +97,7 @@ def run_evolve(args: argparse.Namespace) -> int:
     if speed is not None:
         solver["imposed_wall_speed"] = speed
         solver["wall_speed"] = float(v[geometry.driven_end])
-    profile = Profile(table=_table(geometry, material, "nonlocal", x, state),
+    profile = Profile(columns=_columns(geometry, material, "nonlocal", x, state),
                       meta={"case": case,
                             "model": {"name": f"dynamic {args.form}", **material.parameters()},
                             "solver": solver, "units": UNITS})

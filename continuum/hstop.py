@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 from scipy.linalg import eigh_tridiagonal
-from scipy.optimize import brentq
 
+from continuum.roots import brent
 from granular_case.case import CaseError
 
 
@@ -109,8 +109,8 @@ def hstop_numeric(theta_deg: float, mu_s: float, A: float, d: float, base="zero"
     high = 10.0 * A * d / math.sqrt(excess)
     while growth_rate(high, excess, stiffness, *kinds, nodes) <= 0:
         high *= 2.0
-    return brentq(lambda H: growth_rate(H, excess, stiffness, *kinds, nodes), low, high,
-                  xtol=1e-12 * high, rtol=1e-14)
+    return brent(lambda H: growth_rate(H, excess, stiffness, *kinds, nodes), low, high,
+                 xtol=1e-12 * high, rtol=1e-14)[0]
 
 
 def hstop_case(case: dict, nodes: int = 401) -> float:

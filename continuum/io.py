@@ -1,5 +1,8 @@
 """Profile tables: CSV (one row per node, the field-table columns) and a JSON of the same stem.
 
+The CSV is written without pandas (:func:`granular_case.io.write_table_csv`, byte for byte
+pandas' ``to_csv(index=False, float_format=FLOAT_FORMAT)``), whole or not at all (``atomic_write``).
+
 The JSON is ``{"case": ..., "model": {...}, "solver": {...}, "units": "..."}`` (docs/contracts.md,
 "Field table"). Non-finite values (xi = inf at mu = mu_s, I = inf at a free surface that still
 flows) are written as ``inf`` and read back as such by pandas; in the JSON as ``Infinity``
@@ -11,10 +14,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pandas as pd
-
 from continuum.steady import Profile
-from granular_case.io import write_json
+from granular_case.io import atomic_write, write_json, write_table_csv
+
+FLOAT_FORMAT = "%.12g"  # a profile's numbers: 12 significant digits
 
 
 def metadata_path(path: str | Path) -> Path:
@@ -23,14 +26,17 @@ def metadata_path(path: str | Path) -> Path:
 
 
 def write_profile(profile: Profile, path: str | Path) -> None:
-    """Write ``profile.table`` to ``path`` (CSV) and ``profile.meta`` beside it (JSON)."""
+    """Write ``profile.columns`` to ``path`` (CSV) and ``profile.meta`` beside it (JSON)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    profile.table.to_csv(path, index=False, float_format="%.12g")
+    atomic_write(path, lambda f: write_table_csv(f, profile.columns, FLOAT_FORMAT))
     write_json(metadata_path(path), profile.meta, nonfinite="keep")
 
 
 def read_profile(path: str | Path) -> Profile:
     """Read a profile written by :func:`write_profile`."""
+    import pandas as pd
+
     path = Path(path)
-    return Profile(table=pd.read_csv(path), meta=json.loads(metadata_path(path).read_text()))
+    table = pd.read_csv(path)
+    return Profile(columns={name: table[name].to_numpy() for name in table.columns},
+                   meta=json.loads(metadata_path(path).read_text()))

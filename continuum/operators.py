@@ -10,7 +10,8 @@ discretised conservatively (second order) as
 
     lap(g)_i = [r_{i+1/2} (g_{i+1} - g_i) - r_{i-1/2} (g_i - g_{i-1})] / (r_i h^2),
 
-(r = 1 in Cartesian coordinates), a tridiagonal system solved in O(n) by a banded LU.
+(r = 1 in Cartesian coordinates), a tridiagonal system solved in O(n) by LAPACK's banded LU
+(``scipy.linalg.solve_banded``, imported at the first solve: the module itself imports numpy only).
 A Dirichlet boundary fixes g at the end node; a Neumann boundary (dg/dn = 0) uses the mirror
 ghost node g_{-1} = g_1, which keeps the scheme second order.
 """
@@ -20,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,8 @@ def solve_screened_poisson(
     bands[1] = main
     bands[2, :-2] = sub[1:-1]
     bands[2, -2] = sub_last
+    from scipy.linalg import solve_banded  # (0.2-0.4 s of import, paid by the first solve only)
+
     g = solve_banded((1, 1), bands, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
     if low.kind == "dirichlet":  # exactly, not up to round-off of the LU
         g[0] = low.value

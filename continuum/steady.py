@@ -7,10 +7,13 @@ hence so do g_loc and the cooperativity length, and the steady NGF equation
 
 is a linear problem for g (operators.solve_screened_poisson). Then gamma_dot = mu g and v follows by
 integrating gamma_dot from the no-slip walls. Velocity control finds the wall stress ratio by
-``brentq`` on the driven wall's speed, which grows monotonically with it.
+Brent's method (:func:`continuum.roots.brent`) on the driven wall's speed, which grows
+monotonically with it.
 
-``solve(case, model, nodes)`` returns a :class:`Profile` (a table with the contract's columns and
-the metadata written beside it). Equations, units and signs: docs/continuum.md.
+``solve(case, model, nodes)`` returns a :class:`Profile` (the contract's columns as numpy arrays,
+a DataFrame of them on demand, and the metadata written beside it). Equations, units and signs:
+docs/continuum.md. The module imports numpy only: pandas when a profile's ``table`` is asked for,
+``scipy.linalg`` when the first nonlocal problem is solved (:mod:`continuum.operators`).
 """
 
 from __future__ import annotations
@@ -19,13 +22,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
-from scipy.optimize import brentq
 
 from continuum.geometries import FlowGeometry, StressField, make_geometry
 from continuum.operators import NEUMANN, BoundaryCondition, solve_screened_poisson
 from continuum.options import DEFAULT_NODES, MODELS
 from continuum.rheology import JopLaw, Material, material_from_case
+from continuum.roots import RTOL_MIN, brent
 from granular_case.case import CaseError, validate_case
 
 _YIELD_TOLERANCE = 1e-12  # relative: a node with mu >= mu_s (1 - tol) is yielded (plasticity)
@@ -37,10 +39,19 @@ UNITS = ("the case's own consistent units: lengths as domain and material.d, den
 
 @dataclass
 class Profile:
-    """A steady profile: ``table`` (one row per node) and ``meta`` (case, model, solver, units)."""
+    """A steady profile: ``columns`` (name -> array, one value per node, in the contract's order)
+    and ``meta`` (case, model, solver, units)."""
 
-    table: pd.DataFrame
+    columns: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
+
+    @property
+    def table(self):
+        """The columns as a new ``pandas.DataFrame`` (pandas is imported then); changes to it do
+        not reach the profile: change ``columns``."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns)
 
     @property
     def solver(self) -> dict:
@@ -150,7 +161,7 @@ def _find_wall_mu(geometry, material, model, x, speed: float) -> tuple[float, in
     else:
         raise CaseError(f"case '{geometry.case['name']}': {geometry.drive_description()} is not "
                         "reached by any admissible wall stress of this material")
-    wall_mu = brentq(mismatch, low, high, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+    wall_mu, _ = brent(mismatch, low, high, xtol=1e-15, rtol=RTOL_MIN, maxiter=200)
     return wall_mu, calls
 
 
@@ -216,7 +227,7 @@ def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES) -> Pr
         state = _state(geometry, material, model, x, wall_mu)
         mismatch = state.v[geometry.driven_end] / abs(speed) - 1.0
         state.v = state.v * math.copysign(1.0, speed)
-        solver.update(control="velocity", root_finder="brentq on the wall stress ratio",
+        solver.update(control="velocity", root_finder="Brent's method on the wall stress ratio",
                       evaluations=calls, wall_speed_relative_error=mismatch,
                       **geometry.wall_report(wall_mu))
     else:
@@ -239,12 +250,13 @@ def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES) -> Pr
                             "v by the trapezoid rule")
     elif model == "local":
         solver["method"] = "g = g_loc(mu, p) pointwise; v by the trapezoid rule"
-    return Profile(table=_table(geometry, material, model, x, state),
+    return Profile(columns=_columns(geometry, material, model, x, state),
                    meta={"case": case, "model": {"name": model, **material.parameters()},
                          "solver": solver, "units": UNITS})
 
 
-def _table(geometry, material, model, x, state: _State) -> pd.DataFrame:
+def _columns(geometry, material, model, x, state: _State) -> dict[str, np.ndarray]:
+    """The profile's columns in the contract's order (docs/contracts.md, "Profiles")."""
     columns = {
         geometry.coordinate: x,
         "v": state.v,
@@ -266,4 +278,4 @@ def _table(geometry, material, model, x, state: _State) -> pd.DataFrame:
         columns["phi"] = np.full_like(x, material.phi)
     if model == "plasticity":
         columns["yielded"] = (state.shear_rate > 0).astype(int)
-    return pd.DataFrame(columns)
+    return columns

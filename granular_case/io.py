@@ -8,10 +8,14 @@
   partial file is removed. Readers skip ``*.partial`` files (docs/contracts.md), so a killed writer
   never leaves a half-written file under the final name.
 * :func:`write_json`: both, with ``indent=2`` and a final newline.
+* :func:`write_table_csv`: a table of columns as CSV, byte for byte what pandas'
+  ``DataFrame.to_csv(index=False, float_format=...)`` writes, without importing pandas (the field
+  tables of :mod:`coarsegrain`, the profiles of :mod:`continuum`).
 """
 
 from __future__ import annotations
 
+import csv
 import gzip
 import json
 import math
@@ -82,3 +86,22 @@ def write_text(path: str | Path, text: str) -> Path:
 def write_json(path: str | Path, data: Any, *, nonfinite: str = "null") -> Path:
     """``data`` (made :func:`jsonable`) as indented JSON with a final newline, atomically."""
     return write_text(path, json.dumps(jsonable(data, nonfinite=nonfinite), indent=2) + "\n")
+
+
+def write_table_csv(f: IO, columns, float_format: str) -> None:
+    """Write ``columns`` (name -> 1D array, or a DataFrame) to the text file ``f`` as CSV: a
+    header line, then one line per row; floats as ``float_format % x`` (e.g. ``"%.10g"``), NaN as
+    an empty field, other values as ``str`` (byte for byte what ``DataFrame.to_csv(f,
+    index=False, float_format=float_format)`` writes: tests/test_coarsegrain.py,
+    tests/test_continuum_steady.py)."""
+    names = list(columns)
+    text = []
+    for name in names:
+        col = np.asarray(columns[name])
+        if col.dtype.kind == "f":
+            text.append(["" if x != x else float_format % x for x in col.tolist()])
+        else:
+            text.append([str(x) for x in col.tolist()])
+    writer = csv.writer(f, lineterminator="\n")
+    writer.writerow(names)
+    writer.writerows(zip(*text, strict=True))

@@ -105,3 +105,20 @@ def test_bad_arguments_are_one_line_before_heavy_imports(tmp_path, package, args
     assert status == 2 and says in err and len(err.strip().splitlines()) == 1, err
     assert heavy == [], f"python -m {package} {' '.join(map(str, args))} imported {heavy}"
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+@pytest.mark.parametrize("model, imported", [("nonlocal", ["numpy", "scipy.linalg"]),
+                                             ("local", ["numpy"])])
+def test_solve_imports_only_what_its_work_needs(tmp_path, model, imported):
+    """``continuum solve`` end to end: numpy, and scipy.linalg for the banded solve of the
+    nonlocal model only; no pandas (the profile is written by granular_case.io.write_table_csv),
+    no scipy.optimize (continuum.roots.brent)."""
+    watched = ("numpy", "scipy.linalg", "scipy.optimize", "pandas", "numba", "matplotlib")
+    code = PROBE.format(argv=["continuum", "solve", str(CASE), "-o", "p.csv", "--model", model],
+                        package="continuum", heavy=watched)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=False)
+    result = json.loads(done.stdout.splitlines()[-1])
+    assert result["status"] == 0, done.stderr
+    assert result["heavy"] == imported
+    assert (tmp_path / "p.csv").read_text().startswith("y,v,g,g_loc,xi,gamma_dot,mu,p,tau,I\n")

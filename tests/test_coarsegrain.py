@@ -155,7 +155,8 @@ def test_field_table_csv_equals_pandas_to_csv_byte_for_byte(tmp_path):
 
     import pandas as pd
 
-    from coarsegrain.pipeline import write_table_csv
+    from coarsegrain.pipeline import FLOAT_FORMAT
+    from granular_case.io import write_table_csv
 
     rng = np.random.default_rng(2)
     cols = {"y": np.linspace(0.125, 11.875, 48),
@@ -165,7 +166,7 @@ def test_field_table_csv_equals_pandas_to_csv_byte_for_byte(tmp_path):
                              -2.5e-5] * 6),
             "count": np.arange(48)}
     buf = io.StringIO()
-    write_table_csv(buf, cols)
+    write_table_csv(buf, cols, FLOAT_FORMAT)
     assert buf.getvalue() == pd.DataFrame(cols).to_csv(index=False, float_format="%.10g")
     rows = [line.split(",") for line in buf.getvalue().splitlines()[1:]]
     assert sum(r[2] == "" for r in rows) == np.isnan(cols["v_err"]).sum() > 5  # NaN: empty

@@ -412,3 +412,84 @@ def test_vertical_chute_unequal_local_value_condition_is_ignored_by_local():
     # the local model has no boundary layers: unequal conditions still give the centre
     profile = solve(VERTICAL, model="local", nodes=1001)
     assert abs(profile.solver["zero_stress_plane"]) < 1e-9
+
+
+# --- the solver's own root finder and CSV writer, against scipy's and pandas' -------------------
+
+JOP_PLANE = variant(PLANE, material={"mu_s": 0.3, "mu_2": 0.6, "I_0": 0.4, "A": 0.6, "b": None})
+
+
+@pytest.mark.parametrize("case, model", [
+    (PLANE, "nonlocal"), (PLANE, "local"), (ANNULAR, "nonlocal"), (JOP_PLANE, "nonlocal"),
+    (VERTICAL, "nonlocal")])
+def test_solution_by_brent_equals_solution_by_scipy_brentq(monkeypatch, case, model):
+    """continuum.roots.brent in the velocity control and the vertical chute's balance gives the
+    profile that scipy.optimize.brentq (same tolerances) gives, to round-off: 1e-12 relative to
+    each column's largest value; xi = A d / sqrt|mu - mu_s| pointwise to 1e-12 times its condition
+    number mu / (2 |mu - mu_s|) (the vertical chute's x0 is a root to 1e-13 W, and mu crosses mu_s
+    inside the layer: xi there amplifies the last bits of x0)."""
+    from scipy.optimize import brentq
+
+    import continuum.geometries.vertical_chute as vertical_chute
+    import continuum.steady as steady
+
+    case = copy.deepcopy(case)
+    if case["material"].get("b", 0) is None:
+        del case["material"]["b"]
+    ours = solve(case, model=model, nodes=801)
+
+    def by_scipy(f, low, high, xtol, rtol, maxiter):
+        return brentq(f, low, high, xtol=xtol, rtol=rtol, maxiter=maxiter), 0
+
+    monkeypatch.setattr(steady, "brent", by_scipy)
+    monkeypatch.setattr(vertical_chute, "brent", by_scipy)
+    reference = solve(case, model=model, nodes=801)
+    key = "zero_stress_plane" if case["geometry"] == "vertical_chute" else "wall_mu"
+    print(f"\n{case['name']} {model}: {key} brent {ours.solver[key]!r}, brentq "
+          f"{reference.solver[key]!r}")
+    assert list(ours.columns) == list(reference.columns)
+    assert ours.solver[key] == pytest.approx(reference.solver[key], rel=1e-13, abs=1e-14)
+    for name, column in reference.columns.items():
+        finite = np.isfinite(column)
+        assert np.array_equal(np.isfinite(ours.columns[name]), finite), name
+        gap = np.abs(ours.columns[name][finite] - column[finite])
+        if name == "xi":
+            mu = reference.columns["mu"][finite]
+            condition = mu / (2.0 * np.abs(mu - case["material"]["mu_s"]))
+            assert np.all(gap <= 1e-12 * np.maximum(1.0, condition) * column[finite]), name
+        else:
+            assert np.max(gap) <= 1e-12 * np.max(np.abs(column[finite])), name
+
+
+def test_brent_finds_roots_as_scipy_brentq_within_the_tolerance():
+    from scipy.optimize import brentq
+
+    from continuum.roots import RTOL_MIN, RootError, brent
+
+    functions = [(lambda x: x**3 - 2 * x - 5, 2.0, 3.0), (lambda x: math.exp(x) - 10, 0.0, 5.0),
+                 (lambda x: math.tan(x) - x, 4.0, 4.7), (lambda x: (x - 0.3) ** 5, 0.0, 1.0),
+                 (lambda x: math.cos(x) - x, 0.0, 1.0), (lambda x: x - 1e-9, -1.0, 1.0)]
+    for f, low, high in functions:
+        for xtol in (1e-15, 2e-12):
+            root, calls = brent(f, low, high, xtol=xtol, rtol=RTOL_MIN, maxiter=200)
+            reference = brentq(f, low, high, xtol=xtol, rtol=RTOL_MIN, maxiter=200)
+            assert abs(root - reference) <= 2 * (xtol + RTOL_MIN * abs(reference)), (root, f)
+            assert calls < 150
+    with pytest.raises(RootError, match="same sign"):
+        brent(lambda x: x * x + 1.0, -1.0, 1.0)
+
+
+@pytest.mark.parametrize("case, model", [(PLANE, "plasticity"), (ANNULAR, "nonlocal"),
+                                         (CHUTE, "local")])
+def test_profile_csv_equals_pandas_to_csv_byte_for_byte(tmp_path, case, model):
+    """write_profile writes the columns without pandas, as DataFrame.to_csv(index=False,
+    float_format="%.12g") would (integers: plasticity's yielded; inf: xi, I)."""
+    import pandas as pd
+
+    from continuum.io import FLOAT_FORMAT, write_profile
+
+    profile = solve(case, model=model, nodes=301)
+    write_profile(profile, tmp_path / "p.csv")
+    expected = pd.DataFrame(profile.columns).to_csv(index=False, float_format=FLOAT_FORMAT)
+    assert (tmp_path / "p.csv").read_text() == expected
+    assert FLOAT_FORMAT == "%.12g"

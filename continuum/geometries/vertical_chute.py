@@ -5,22 +5,22 @@ tau_xy = phi rho_s g (x - x0), zero on the plane x = x0, and with p = pressure u
 mu = phi rho_s g |x - x0| / P (largest at the walls). x0 is not fixed by momentum balance alone:
 it is set by no slip at *both* walls. v is integrated from the left wall,
 v(x) = int_{-W/2}^x sign(x0 - x') gamma_dot dx' (= phi rho_s g (x0 - x') g / P, a smooth integrand),
-and x0 is the root of v(W/2) = 0 (:meth:`VerticalChute.balance`, ``brentq``).
+and x0 is the root of v(W/2) = 0 (:meth:`VerticalChute.balance`, Brent's method).
 
 * Equal fluidity conditions at the two walls: x0 = 0 by mirror symmetry, used exactly (no root
   find); v is then integrated from each wall towards the centre, so it is exactly 0 at both walls.
-* Unequal conditions: x0 from the root find (brentq, xtol 1e-13 W); the solver reports
-  ``zero_stress_plane`` (x0), ``wall_mu_left``/``wall_mu_right`` and the residual
+* Unequal conditions: x0 from the root find (:func:`continuum.roots.brent`, xtol 1e-13 W); the
+  solver reports ``zero_stress_plane`` (x0), ``wall_mu_left``/``wall_mu_right`` and the residual
   ``right_wall_velocity_relative`` = v(W/2) / max |v|.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
 
 from continuum.geometries.base import FlowGeometry, StressField
 from continuum.operators import cumulative_trapezoid, uniform_grid
+from continuum.roots import RTOL_MIN, brent
 from granular_case.case import CaseError
 
 
@@ -102,9 +102,9 @@ class VerticalChute(FlowGeometry):
                 f"fluidity_bc.right = {bc['right']!r}: no plane of zero shear stress gives "
                 "no slip at both walls")
         else:
-            self.x0 = brentq(right_wall_speed, low, high, xtol=1e-13 * (high - low),
-                             rtol=4 * np.finfo(float).eps, maxiter=200)
-            method = "brentq on v(W/2) = 0 (v integrated from the left wall)"
+            self.x0, _ = brent(right_wall_speed, low, high, xtol=1e-13 * (high - low),
+                               rtol=RTOL_MIN, maxiter=200)
+            method = "Brent's method on v(W/2) = 0 (v integrated from the left wall)"
         rate = shear_rate_of(self.stress(x))
         v = self.velocity(x, rate)
         scale = float(np.max(np.abs(v)))
