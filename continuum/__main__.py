@@ -19,7 +19,29 @@ import math
 import sys
 from pathlib import Path
 
-from continuum.options import DEFAULT_NODES, FORMS, LAWS, METHODS, MODELS
+from continuum.options import (
+    A_BOUNDS,
+    BULK_WALL_MARGIN,
+    DEFAULT_FORM,
+    DEFAULT_LAW,
+    DEFAULT_METHOD,
+    DEFAULT_NODES,
+    FORMS,
+    HSTOP_NODES,
+    INVERSE_DRIVE,
+    LAWS,
+    METHODS,
+    MODELS,
+    RATE_FLOOR,
+    RELAX_DT,
+    RELAX_GROWTH,
+    RELAX_MAX_STEPS,
+    RELAX_T0,
+    RELAX_TOL,
+    XI_SIGNIFICANCE,
+    XI_WALL_MARGIN,
+    XI_WINDOW,
+)
 from granular_case.case import GEOMETRIES, CaseError, load_case, validate_case
 
 _CALIBRATION_KEYS = ("mu_s", "b", "mu_2", "I_0", "A")
@@ -270,13 +292,13 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fields.csv of each run (fields.json beside)")
     parser.add_argument("-o", "--out", required=True,
                         help="calibration JSON (xi.csv of the direct extraction beside it)")
-    parser.add_argument("--law", choices=tuple(LAWS), default="linear")
+    parser.add_argument("--law", choices=tuple(LAWS), default=DEFAULT_LAW)
     parser.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
                         help="fix a parameter (mu_s, b | mu_2, I_0; A: then A is not fitted); "
                         "repeatable")
-    parser.add_argument("--wall-margin", type=float, default=5.0,
+    parser.add_argument("--wall-margin", type=float, default=BULK_WALL_MARGIN,
                         help="local law: bins closer than this to a wall are left out (d)")
-    parser.add_argument("--method", choices=METHODS, default="both",
+    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                         help="how A is measured (default both, A from the inverse fit)")
     parser.add_argument("--local-cases", nargs="+", metavar="NAME",
                         help="cases whose bulk feeds the local law (default: plane_shear ones)")
@@ -287,18 +309,18 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fit-wall-fluidity", nargs="+", default=[], metavar="BOUNDARY",
                         help="fit a wall fluidity g_w (fluidity_bc {value: g_w}) at these "
                         "boundaries of each nonlocal case in the inverse fit")
-    parser.add_argument("--xi-window", type=float, default=3.0,
+    parser.add_argument("--xi-window", type=float, default=XI_WINDOW,
                         help="direct: half-width of the local fits (kernel widths)")
-    parser.add_argument("--xi-wall-margin", type=float, default=2.0,
+    parser.add_argument("--xi-wall-margin", type=float, default=XI_WALL_MARGIN,
                         help="nonlocal: bins closer to a wall are masked (kernel widths)")
-    parser.add_argument("--xi-significance", type=float, default=2.0,
+    parser.add_argument("--xi-significance", type=float, default=XI_SIGNIFICANCE,
                         help="direct: standard errors by which lap g, g - g_loc and "
                         "mu - mu_s must differ from 0")
-    parser.add_argument("--A-bounds", type=float, nargs=2, default=[0.02, 3.0],
+    parser.add_argument("--A-bounds", type=float, nargs=2, default=list(A_BOUNDS),
                         metavar=("LOW", "HIGH"), help="inverse: search interval of A")
-    parser.add_argument("--rate-floor", type=float, default=1.0,
+    parser.add_argument("--rate-floor", type=float, default=RATE_FLOOR,
                         help="inverse: log-rate floor, in median shear-rate errors")
-    parser.add_argument("--inverse-drive", choices=INVERSE_DRIVES, default="fitted",
+    parser.add_argument("--inverse-drive", choices=INVERSE_DRIVES, default=INVERSE_DRIVE,
                         help="inverse: what drives each solved case: fitted (each wall-driven "
                         "case's drive and fixed-wall slip fitted with A: wall slip not read as "
                         "nonlocality), or as solve --drive: the measured wall speed, wall shear "
@@ -330,7 +352,7 @@ def add_hstop_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("case", type=input_file, help="case YAML file (geometry inclined_chute)")
     parser.add_argument("--theta-deg", type=float, nargs="+",
                         help="slope angle(s) in degrees instead of the case's domain.theta_deg")
-    parser.add_argument("--nodes", type=NODES, default=401,
+    parser.add_argument("--nodes", type=NODES, default=HSTOP_NODES,
                         help="grid nodes of the eigenproblem")
 
 
@@ -338,17 +360,17 @@ def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("case", type=input_file, help="case YAML file")
     parser.add_argument("-o", "--out", required=True,
                         help="profile CSV (a JSON of the same stem beside)")
-    parser.add_argument("--form", choices=FORMS, default="kh2015")
+    parser.add_argument("--form", choices=FORMS, default=DEFAULT_FORM)
     parser.add_argument("--t-end", type=_above(allow_inf=True), default=math.inf,
                         help="final time (default: run until the steady state is reached)")
-    parser.add_argument("--t0", type=_above(), default=1.0, help="the model's time scale t0")
-    parser.add_argument("--dt", type=_above(), default=1e-2,
+    parser.add_argument("--t0", type=_above(), default=RELAX_T0, help="the model's time scale t0")
+    parser.add_argument("--dt", type=_above(), default=RELAX_DT,
                         help="first time step (units of t0)")
-    parser.add_argument("--growth", type=_above(1.0, closed=True), default=1.5,
+    parser.add_argument("--growth", type=_above(1.0, closed=True), default=RELAX_GROWTH,
                         help="step growth factor (>= 1)")
-    parser.add_argument("--tol", type=_above(), default=1e-13,
+    parser.add_argument("--tol", type=_above(), default=RELAX_TOL,
                         help="steady residual tolerance")
-    parser.add_argument("--max-steps", type=_at_least(1), default=2000)
+    parser.add_argument("--max-steps", type=_at_least(1), default=RELAX_MAX_STEPS)
     parser.add_argument("--g0", choices=("gloc", "steady"), default="gloc",
                         help="initial fluidity: g_loc, or the steady nonlocal solution")
     parser.add_argument("--nodes", type=NODES, default=DEFAULT_NODES, help="grid nodes (>= 3)")

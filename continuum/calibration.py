@@ -48,7 +48,14 @@ from continuum.field_profiles import (
     read_table,
 )
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
-from continuum.options import LAWS, METHODS, NOT_FITTED
+from continuum.options import (
+    BULK_WALL_MARGIN,
+    DEFAULT_LAW,
+    DEFAULT_METHOD,
+    LAWS,
+    METHODS,
+    NOT_FITTED,
+)
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
 from continuum.xi_direct import (
     DirectExtractionError,
@@ -149,7 +156,7 @@ def _mean_and_error(values: np.ndarray, errors: np.ndarray | None, n_eff: float)
     return mean, err
 
 
-def bulk_point(path: str | Path, wall_margin: float = 5.0) -> BulkPoint:
+def bulk_point(path: str | Path, wall_margin: float = BULK_WALL_MARGIN) -> BulkPoint:
     """The bulk mean (I, mu) of one homogeneous plane-shear field table.
 
     Walls are at coordinate 0 and H; H is ``geometry_measured.H`` of the metadata,
@@ -274,7 +281,7 @@ def _check_jop_determined(params: dict, errors: dict, free: list[str],
         )
 
 
-def fit_local_law(points: Sequence[BulkPoint], law: str = "linear",
+def fit_local_law(points: Sequence[BulkPoint], law: str = DEFAULT_LAW,
                   fixed: dict[str, float] | None = None) -> dict:
     """Fit the law's free parameters to the points; return values, errors, covariance, chi2.
 
@@ -363,9 +370,9 @@ def _select(names: dict[str, tuple[Path, str]], chosen, option: str, default) ->
     return list(chosen)
 
 
-def calibrate(paths: Sequence[str | Path], law: str = "linear",
-              fixed: dict[str, float] | None = None, wall_margin: float = 5.0,
-              method: str = "both", local_cases: Sequence[str] | None = None,
+def calibrate(paths: Sequence[str | Path], law: str = DEFAULT_LAW,
+              fixed: dict[str, float] | None = None, wall_margin: float = BULK_WALL_MARGIN,
+              method: str = DEFAULT_METHOD, local_cases: Sequence[str] | None = None,
               nonlocal_cases: Sequence[str] | None = None,
               inverse_free: Sequence[str] = (), wall_fluidity: Sequence[str] = (),
               xi_csv: str | Path | None = None,

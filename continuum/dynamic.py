@@ -38,7 +38,16 @@ import numpy as np
 
 from continuum.geometries import make_geometry
 from continuum.operators import BoundaryCondition, laplacian_bands, solve_screened_poisson
-from continuum.options import DEFAULT_NODES, FORMS
+from continuum.options import (
+    DEFAULT_FORM,
+    DEFAULT_NODES,
+    FORMS,
+    RELAX_DT,
+    RELAX_GROWTH,
+    RELAX_MAX_STEPS,
+    RELAX_T0,
+    RELAX_TOL,
+)
 from continuum.rheology import LinearLaw, Material, material_from_case
 from continuum.steady import balance_walls, boundary_condition
 from granular_case.case import validate_case
@@ -60,7 +69,7 @@ class FluidityProblem:
     low: BoundaryCondition
     high: BoundaryCondition
     polar: bool = False
-    form: str = "kh2015"
+    form: str = DEFAULT_FORM
 
     def __post_init__(self):
         if self.form not in FORMS:
@@ -133,7 +142,7 @@ def mean_inverse_sqrt(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(mean), mean, 1e150)
 
 
-def problem_from_case(case: dict, form: str = "kh2015", nodes: int = DEFAULT_NODES,
+def problem_from_case(case: dict, form: str = DEFAULT_FORM, nodes: int = DEFAULT_NODES,
                       wall_mu: float | None = None) -> FluidityProblem:
     """The fluidity problem of a case at fixed stress: the steady solver's grid, stress field
     and boundary conditions (continuum.geometries, continuum.steady.boundary_condition).
@@ -144,7 +153,7 @@ def problem_from_case(case: dict, form: str = "kh2015", nodes: int = DEFAULT_NOD
     return setup_from_case(case, form, nodes, wall_mu)[0]
 
 
-def setup_from_case(case: dict, form: str = "kh2015", nodes: int = DEFAULT_NODES,
+def setup_from_case(case: dict, form: str = DEFAULT_FORM, nodes: int = DEFAULT_NODES,
                     wall_mu: float | None = None):
     """(problem, geometry, wall_mu) of :func:`problem_from_case`. A vertical chute with unequal
     wall conditions gets its plane of zero shear stress from the steady nonlocal solution."""
@@ -268,9 +277,9 @@ def evolve(problem: FluidityProblem, g0: np.ndarray, t0: float, dt: float, t_end
     return DynamicResult(problem.x, g, t, steps, converged, history, residual(problem, g))
 
 
-def relax(problem: FluidityProblem, g0: np.ndarray, t0: float = 1.0, dt: float = 1e-2,
-          growth: float = 1.5, t_end: float = math.inf, tol: float = 1e-13,
-          max_steps: int = 2000, dt_max: float = math.inf) -> DynamicResult:
+def relax(problem: FluidityProblem, g0: np.ndarray, t0: float = RELAX_T0, dt: float = RELAX_DT,
+          growth: float = RELAX_GROWTH, t_end: float = math.inf, tol: float = RELAX_TOL,
+          max_steps: int = RELAX_MAX_STEPS, dt_max: float = math.inf) -> DynamicResult:
     """Implicit stepping with growing steps from ``g0`` towards the steady state.
 
     Starts time-accurately with ``dt`` (time units of ``t0``), multiplies the step by ``growth``

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from scipy.linalg import eigh_tridiagonal
 
+from continuum.options import HSTOP_NODES
 from continuum.roots import brent
 from granular_case.case import CaseError
 
@@ -72,7 +73,7 @@ def _kind(bc, where: str) -> str:
 
 
 def growth_rate(H: float, excess: float, stiffness: float, base: str = "zero",
-                surface: str = "neumann", nodes: int = 401) -> float:
+                surface: str = "neumann", nodes: int = HSTOP_NODES) -> float:
     """Largest eigenvalue (per t0) of stiffness d^2/dz^2 + excess on [0, H] with g = 0 at ends
     of kind 'zero' and dg/dz = 0 at ends of kind 'neumann' (stiffness in length^2)."""
     if nodes < 3:
@@ -96,7 +97,7 @@ def growth_rate(H: float, excess: float, stiffness: float, base: str = "zero",
 
 
 def hstop_numeric(theta_deg: float, mu_s: float, A: float, d: float, base="zero",
-                  surface="neumann", nodes: int = 401) -> float:
+                  surface="neumann", nodes: int = HSTOP_NODES) -> float:
     """H_stop (length) from the sign change of :func:`growth_rate` in H (see module docstring)."""
     excess = math.tan(math.radians(theta_deg)) - mu_s
     kinds = (_kind(base, "base"), _kind(surface, "surface"))
@@ -113,7 +114,7 @@ def hstop_numeric(theta_deg: float, mu_s: float, A: float, d: float, base="zero"
                  xtol=1e-12 * high, rtol=1e-14)[0]
 
 
-def hstop_case(case: dict, nodes: int = 401) -> float:
+def hstop_case(case: dict, nodes: int = HSTOP_NODES) -> float:
     """H_stop of a validated inclined_chute case (``material`` mu_s, A, d; ``fluidity_bc``)."""
     if case.get("geometry") != "inclined_chute":
         raise CaseError(f"case '{case.get('name')}': key 'geometry' = {case.get('geometry')!r}: "

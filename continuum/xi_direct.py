@@ -39,6 +39,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from continuum.field_profiles import FieldProfile
+from continuum.options import XI_SIGNIFICANCE, XI_WALL_MARGIN, XI_WINDOW
 from continuum.rheology import JopLaw, LinearLaw
 
 
@@ -48,9 +49,9 @@ class DirectExtractionError(ValueError):
 
 @dataclass(frozen=True)
 class DirectOptions:
-    window: float = 3.0  # half-width of the local fit, in kernel widths
-    wall_margin: float = 2.0  # bins closer to a wall than this many kernel widths are masked
-    z: float = 2.0  # significance (in standard errors) of g - g_loc and mu - mu_s
+    window: float = XI_WINDOW  # half-width of the local fit, in kernel widths
+    wall_margin: float = XI_WALL_MARGIN  # bins closer to a wall (kernel widths) are masked
+    z: float = XI_SIGNIFICANCE  # significance (in standard errors) of g - g_loc and mu - mu_s
     z_lap: float = 2.0  # significance of lap g
     min_points: int = 5  # bins in a local fit (>= 4 for a quadratic with one spare)
     kernel_shift: float = math.inf  # mask points whose estimated kernel bias of xi^2 exceeds it

@@ -72,6 +72,7 @@ from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case
 from continuum.noise_correlation import KERNELS, NOISE_MODELS, velocity_rate_correlation
+from continuum.options import A_BOUNDS, INVERSE_DRIVE, RATE_FLOOR, XI_WALL_MARGIN
 from continuum.steady import solve
 
 
@@ -81,15 +82,15 @@ class InverseFitError(ValueError):
 
 @dataclass(frozen=True)
 class InverseOptions:
-    A_bounds: tuple[float, float] = (0.02, 3.0)
+    A_bounds: tuple[float, float] = A_BOUNDS
     scan_points: int = 41
     nodes: int = 401
-    wall_margin: float = 2.0  # kernel widths
-    rate_floor: float = 1.0  # times the median shear-rate error of a case
+    wall_margin: float = XI_WALL_MARGIN  # kernel widths
+    rate_floor: float = RATE_FLOOR  # times the median shear-rate error of a case
     # what drives each solved case: "fitted" (the flowing layer's drive and the fixed wall's
     # slip fitted per case, so that wall slip, which NGF's wall conditions do not hold, is not
     # read as nonlocality) or one of continuum.__main__.DRIVES (docs/calibration.md, "Drive")
-    drive: str = "fitted"
+    drive: str = INVERSE_DRIVE
     drive_scale_bounds: tuple[float, float] = (0.02, 1.5)  # fitted drive / measured wall drive
 
 
