@@ -338,7 +338,7 @@ def _grid_scan_summary(out: Path, done) -> None:
     meta = done[0][3]
     coord = meta["axes"][1]
     tables = [x_averaged_table(coord, yc, x_avg) for _, yc, x_avg, _ in done]
-    columns = grid_summary_columns(meta["axes"], tables[0].columns)
+    columns = grid_summary_columns(meta["axes"], list(tables[0]))
     margin = max(3.0, max(m["cutoff"] for _, _, _, m in done))
     _report_scan(out.with_name(f"{out.stem}_summary.csv"), tables, [w for w, *_ in done], coord,
                  tuple(meta["span_y"]), margin, columns, "x-averaged ")
@@ -350,23 +350,25 @@ def _scan_summary(stem: Path, done) -> None:
 
     cg = done[0][2]["coarse_graining"]
     margin = max(3.0, max(m["coarse_graining"]["cutoff"] for _, _, m in done))
-    import pandas as pd
-
-    _report_scan(stem.with_name(f"{stem.stem}_summary.csv"), [pd.DataFrame(t) for _, t, _ in done],
+    _report_scan(stem.with_name(f"{stem.stem}_summary.csv"), [t for _, t, _ in done],
                  [w for w, _, _ in done], cg["coordinate"], tuple(cg["span"]), margin,
                  SUMMARY_COLUMNS, "")
 
 
+SUMMARY_FLOAT_FORMAT = "%.8g"  # a width scan's summary: in its CSV
+SUMMARY_PRINT_FORMAT = "%.4g"  # and printed
+
+
 def _report_scan(out: Path, tables, widths, coord, span, margin, columns, what) -> None:
     """Write the width summary of ``tables`` to ``out`` and print it with its plateau."""
-    from granular_case.io import atomic_write
+    from granular_case.io import atomic_write, write_table_csv
 
-    from .scan import plateau_width, width_summary
+    from .scan import plateau_width, summary_text, width_summary
 
     summary = width_summary(tables, widths, coord, span, margin, columns)
-    atomic_write(out, lambda f: summary.to_csv(f, index=False, float_format="%.8g"))
+    atomic_write(out, lambda f: write_table_csv(f, summary, SUMMARY_FLOAT_FORMAT))
     print(f"interior (>= {margin:g} d from the span ends) {what}means per width, {out}:")
-    print(summary.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    print(summary_text(summary, SUMMARY_PRINT_FORMAT))
     if not (summary["bins"] > 0).any():
         print(f"no interior bins: the span [{span[0]:.4g}, {span[1]:.4g}] is within {margin:g} d "
               "of its ends everywhere (max(3 d, the widest support)); no plateau can be judged: "

@@ -58,8 +58,59 @@ def test_width_summary_interior_means_and_plateau():
     assert per == {"phi": 2.0, "gamma_dot": 2.0, "mu": 1.5, "I": 2.0}
     assert plateau == 2.0
     # not converged when the widest widths still disagree
-    s.loc[s["width"] == 2.5, "mu"] += 0.1
+    s["mu"][s["width"] == 2.5] += 0.1
     assert plateau_width(s)[0] is None
+
+
+def test_summary_csv_and_printout_equal_pandas_byte_for_byte():
+    """The width summary's CSV (granular_case.io.write_table_csv, %.8g) and printout
+    (scan.summary_text, %.4g) are what pandas' to_csv(index=False, float_format="%.8g") and
+    to_string(index=False, float_format=lambda x: f"{x:.4g}") write: on the summary of the
+    synthetic tables (given as DataFrames or as dicts of columns: the same summary) and on random
+    tables with NaN, +-inf, -0, integral floats, tiny and huge exponents and integer columns."""
+    import io
+
+    from coarsegrain.cli import SUMMARY_FLOAT_FORMAT, SUMMARY_PRINT_FORMAT
+    from coarsegrain.scan import summary_text
+    from granular_case.io import write_table_csv
+
+    def check(columns):
+        frame = pd.DataFrame(columns)
+        buf = io.StringIO()
+        write_table_csv(buf, columns, SUMMARY_FLOAT_FORMAT)
+        assert buf.getvalue() == frame.to_csv(index=False, float_format="%.8g")
+        assert summary_text(columns, SUMMARY_PRINT_FORMAT) == frame.to_string(
+            index=False, float_format=lambda x: f"{x:.4g}")
+
+    y = np.arange(0.125, 12, 0.25)
+    widths = [0.25, 0.5, 1.0, 2.0]
+    frames = [synthetic_table(w, y) for w in widths]
+    summary = width_summary(frames, widths, "y", (0.0, 12.0), margin=3.0)
+    from_dicts = width_summary([{c: t[c].to_numpy() for c in t} for t in frames], widths, "y",
+                               (0.0, 12.0), margin=3.0)
+    assert list(summary) == ["width", "bins", "phi", "phi_err", "gamma_dot", "gamma_dot_err",
+                             "mu", "mu_err", "I", "I_err"] == list(from_dicts)
+    assert all(np.array_equal(summary[c], from_dicts[c]) for c in summary)
+    assert summary["bins"].dtype.kind == "i"
+    check(summary)
+    check(width_summary(frames, widths, "y", (0.0, 12.0), margin=7.0))  # no bins: NaN rows
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        rows, columns = int(rng.integers(1, 6)), {}
+        for k in range(int(rng.integers(1, 7))):
+            if rng.uniform() < 0.3:
+                column = rng.integers(-(10 ** rng.integers(1, 8)), 10 ** rng.integers(1, 8), rows)
+            else:
+                column = rng.normal(size=rows) * 10.0 ** rng.integers(-15, 15, rows)
+                pick = rng.uniform(size=rows)
+                column[pick < 0.15] = np.nan
+                column[(pick > 0.15) & (pick < 0.2)] = np.inf
+                column[(pick > 0.2) & (pick < 0.25)] = -np.inf
+                column[(pick > 0.25) & (pick < 0.3)] = -0.0
+                column[pick > 0.8] = np.round(column[pick > 0.8])
+            name = ["width", "bins", "phi_err", "gamma_dot", "I"][k % 5] + "_x" * (k // 5)
+            columns[name] = column
+        check(columns)
 
 
 def test_cli_scan_width_writes_summary(tmp_path, capsys):
@@ -197,3 +248,33 @@ def test_restriction_equals_depositing_on_the_coarse_sub_grid(every, first, comp
     low = np.array([fine.origin - 1.0, fine.nodes[max(first - 1, 0)]])
     got = restrict(fine.deposit(low, np.ones((2, 1)), clip=True), every, first, compiled)
     assert got[0, 0] == pytest.approx(2.0) and np.allclose(got[1:], 0.0)
+
+
+def test_scan_summary_imports_no_pandas(tmp_path):
+    """The width summary (its CSV, printout and plateau) of tables of columns imports no pandas
+    (a scan of binary dumps then imports none: text dumps bring pandas' C parser)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = f"""
+import sys
+from pathlib import Path
+import numpy as np
+from coarsegrain.cli import _report_scan
+y = np.arange(0.125, 12, 0.25)
+tables = [{{"y": y, "phi": 0.8 - 0.1 * np.exp(-2 * w) + 0 * y, "phi_err": 0.01 + 0 * y}}
+          for w in (0.5, 1.0, 2.0)]
+_report_scan(Path({str(tmp_path / "s.csv")!r}), tables, [0.5, 1.0, 2.0], "y", (0.0, 12.0), 3.0,
+             ("phi",), "")
+print("pandas" in sys.modules)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**__import__("os").environ, "PYTHONPATH": str(root)}, check=True)
+    lines = done.stdout.splitlines()
+    assert lines[-1] == "False", done.stdout + done.stderr
+    assert lines[-2] == "fields stop depending on w from w = 1 (per column: phi 1)"
+    summary = pd.read_csv(tmp_path / "s.csv")
+    assert list(summary.columns) == ["width", "bins", "phi", "phi_err"]
+    assert list(summary["bins"]) == [24] * 3  # y = 3.125 .. 8.875
