@@ -6,8 +6,12 @@
 Rows (wall and CPU seconds of a fresh ``python -m ...`` process, median of ``--repeat``):
 ``--help`` of ``coarsegrain`` and its ``profile``, ``grid``, ``scan-width``, of ``continuum`` and
 each of its subcommands, of ``dem_inputs``; argument errors (a missing input, ``continuum solve
---nodes 2``); and ``python -m coarsegrain profile RUN --out F.csv`` on a tiny run and on a small
-one (``--no-runs``: not these, nor what follows them). ``--run DIR``: the tiny DEM run directory
+--nodes 2``); ``python -m continuum solve CASE --out P.csv`` end to end (a plane shear, nonlocal
+and local, tests/data/tiny_plane_shear.yaml; an annulus, tests/data/henann_annular_nograv.yaml),
+then the imports of the plane-shear solve (``-X importtime``) and, in this process, its imports,
+first solve less the second (the banded solver's import) and second solve (the work); and
+``python -m coarsegrain profile RUN --out F.csv`` on a tiny run and on a small one
+(``--no-runs``: not these, nor what follows them). ``--run DIR``: the tiny DEM run directory
 (default: tests/data/tiny_plane_shear.yaml, 261 grains, 14 frames in the window, run once with
 ``python -m dem_inputs run`` into a temporary directory, ~10 s); ``--small-run DIR``: the small one
 (default: benchmarks/cases/startup_plane_shear.yaml, 1046 grains, 51 frames, ~30 s: the size of
@@ -72,7 +76,7 @@ def import_costs(cmd: list[str], tree: Path, cwd: Path) -> dict[str, float]:
 
 
 HEAVY = ("numpy", "yaml", "pandas", "numba", "scipy", "scipy.sparse", "scipy.special",
-         "scipy.integrate")
+         "scipy.integrate", "scipy.linalg", "scipy.optimize")
 
 
 def in_process_breakdown(run: Path) -> dict[str, float]:
@@ -94,6 +98,29 @@ def in_process_breakdown(run: Path) -> dict[str, float]:
         t4 = time.perf_counter()
     return {"imports": t1 - t0, "first call - second (one-time set-up)": (t3 - t2) - (t4 - t3),
             "second call (work)": t4 - t3}
+
+
+def solve_breakdown(case: Path) -> dict[str, float]:
+    """Seconds of: importing the steady solver (numpy), the first solve less the second (what
+    the first nonlocal solve imports: scipy.linalg), the second solve (the work) and writing."""
+    sys.path.insert(0, str(ROOT))
+    t0 = time.perf_counter()
+    from continuum.steady import solve
+    from granular_case.case import load_case
+
+    t1 = time.perf_counter()
+    data = load_case(case)
+    t2 = time.perf_counter()
+    solve(data)
+    t3 = time.perf_counter()
+    profile = solve(data)
+    t4 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder:
+        profile.write(Path(folder) / "p.csv")
+    t5 = time.perf_counter()
+    return {"imports (continuum.steady)": t1 - t0,
+            "first solve - second (scipy.linalg's import)": (t3 - t2) - (t4 - t3),
+            "second solve (work)": t4 - t3, "writing the CSV and JSON": t5 - t4}
 
 
 COMPILED_SETUP = """
@@ -172,6 +199,7 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench_startup_"))
     py = sys.executable
     case = str(ROOT / "tests/data/tiny_plane_shear.yaml")
+    annulus = str(ROOT / "tests/data/henann_annular_nograv.yaml")
     rows = [("coarsegrain --help", [py, "-m", "coarsegrain", "--help"]),
             *((f"coarsegrain {sub} --help", [py, "-m", "coarsegrain", sub, "--help"])
               for sub in ("profile", "grid", "scan-width")),
@@ -186,7 +214,15 @@ def main() -> int:
             ("continuum solve, --nodes 2", [py, "-m", "continuum", "solve", case, "-o",
                                             "p.csv", "--nodes", "2"]),
             ("continuum calibrate, missing input", [py, "-m", "continuum", "calibrate",
-                                                    str(tmp / "nowhere.csv"), "-o", "c.json"])]
+                                                    str(tmp / "nowhere.csv"), "-o", "c.json"]),
+            ("continuum solve, plane shear end to end", [py, "-m", "continuum", "solve", case,
+                                                         "-o", str(tmp / "plane.csv")]),
+            ("continuum solve --model local, plane shear", [py, "-m", "continuum", "solve", case,
+                                                            "-o", str(tmp / "local.csv"),
+                                                            "--model", "local"]),
+            ("continuum solve, annular end to end", [py, "-m", "continuum", "solve", annulus,
+                                                     "-o", str(tmp / "annulus.csv")])]
+    solve_row = rows[-3][1]
     if not args.no_runs:
         run = args.run or dem_run(ROOT / "tests/data/tiny_plane_shear.yaml", tmp / "run")
         small = args.small_run or dem_run(ROOT / "benchmarks/cases/startup_plane_shear.yaml",
@@ -212,6 +248,13 @@ def main() -> int:
             cpu = statistics.median(s[1] for s in samples[name])
             cells.append(f"{wall:9.2f} / {cpu:5.2f}    ")
         print(f"{label:42s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
+    for name, tree in trees:
+        costs = import_costs(solve_row, tree, tmp)
+        print(f"\nimports of the plane-shear solve ({name}; -X importtime, cumulative, s): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in costs.items()))
+    print("\nthe plane-shear solve in this process (current tree), seconds:")
+    for key, value in solve_breakdown(Path(case)).items():
+        print(f"  {key:48s} {value:6.3f}")
     if args.no_runs:
         return 0
     for name, tree in trees:
