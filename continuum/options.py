@@ -1,6 +1,6 @@
 """Names and defaults shared by the solvers and the command line, in a module that imports
 nothing: ``python -m continuum <subcommand> --help`` and its argument errors build the parsers
-from here without importing numpy, scipy or pandas (tests/test_startup_imports.py). Each name is
+from here without importing numpy, scipy or pandas (tests/test_cli_startup.py). Each name is
 defined here once and imported by the module that uses it (:mod:`continuum.steady`,
 :mod:`continuum.dynamic`, :mod:`continuum.calibration`), which re-exports it."""
 
