@@ -684,8 +684,10 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
                 section["cases"][name] = {"determined": False, "error": str(exc)}
             else:
                 section["cases"][name] = fits[name]
+        a_cal = out.get("A") if isinstance(out.get("A"), int | float) else None
         section["scaling"] = rognon_scaling(fits, mu_s=out["mu_s"],
-                                            mu_s_err=out.get("mu_s_err", 0.0))
+                                            mu_s_err=out.get("mu_s_err", 0.0), A=a_cal,
+                                            A_err=out.get("A_err") or 0.0)
     if "A" not in out:
         section["wall_fluidity_note"] = "A not measured or fixed: no wall fluidity g_w"
         return section

@@ -432,14 +432,19 @@ def wall_layer_profiles_figure(panels: Sequence[WallLayerPanel]) -> Figure:
             ax.axhspan(y.min() - 1, lo, color="0.9", lw=0, zorder=0)
             ax.axhspan(hi, y.max() + 1, color="0.9", lw=0, zorder=0)
             yy = np.linspace(lo, hi, 200)
-            model = wall_layer_profile(yy, fit["gamma_dot_b"], fit["ratio"], fit["ell"],
-                                       fit["H"], panel.kernel)
+            model = wall_layer_profile(yy, fit["gamma_dot_b"],
+                                       fit.get("ratio_low", fit["ratio"]),
+                                       fit.get("ell_low", fit["ell"]), fit["H"], panel.kernel,
+                                       ratio_high=fit.get("ratio_high"),
+                                       ell_high=fit.get("ell_high"))
             ax.plot(model, yy, "-", color="tab:red", lw=1.6, zorder=3)
             ax.axvline(fit["gamma_dot_b"], color="tab:red", ls=":", lw=1, zorder=1)
             verdict = "" if fit.get("determined") else " (not determined)"
+            walls = (f"{fit['ratio_low']:.3g} ± {fit['ratio_low_err']:.2g} (low), "
+                     f"{fit['ratio_high']:.3g} ± {fit['ratio_high_err']:.2g} (high)"
+                     if "ratio_low" in fit else f"{fit['ratio']:.3g} ± {fit['ratio_err']:.2g}")
             ax.set_title(f"{panel.case}{verdict}\nℓ = {fit['ell']:.2g} ± {fit['ell_err']:.2g} d, "
-                         f"$\\dot\\gamma_w/\\dot\\gamma_b$ = {fit['ratio']:.3g} ± "
-                         f"{fit['ratio_err']:.2g}", fontsize=8)
+                         f"$\\dot\\gamma_w/\\dot\\gamma_b$ = {walls}", fontsize=8)
             ax.set_ylim(y.min() - 0.2, y.max() + 0.2)
         else:
             ax.set_title(f"{panel.case}: no fit", fontsize=8)
@@ -450,7 +455,7 @@ def wall_layer_profiles_figure(panels: Sequence[WallLayerPanel]) -> Figure:
         ax.grid(alpha=0.3, lw=0.4)
     handles = [Line2D([], [], color="k", marker="o", ls="none", ms=3, label="DEM γ̇ ± s.e."),
                Line2D([], [], color="tab:red", lw=1.6,
-                      label="wall-layer fit (cosh, through the kernel)"),
+                      label="wall-layer fit (through the kernel)"),
                Line2D([], [], color="tab:red", ls=":", label="fitted bulk rate γ̇_b")]
     from matplotlib.patches import Patch
 

@@ -41,14 +41,27 @@ def correlated_noise(rng, fine_y, sigma, width=WIDTH):
 
 
 def plane_table(rng, *, ell=3.0, ratio=2.0, gamma_b=0.05, rel_noise=0.02, slip=(0.0, 0.0),
-                height=H, velocity=V, pressure=1.0, mu=0.4):
-    """A plane-shear field table: the true cosh profile (1) smoothed by the kernel, correlated
-    noise, gamma_dot_err = the noise level; v linear with the given slips (fractions of V)."""
+                height=H, velocity=V, pressure=1.0, mu=0.4, ratio_high=None, ell_high=None,
+                width=WIDTH):
+    """A plane-shear field table: the true cosh profile (1) (with ``ratio_high``/``ell_high``:
+    a layer of its own at the high wall, written as exp(-(H - y)/l) sums, independently of the
+    library's sinh form) smoothed by the kernel, correlated noise, gamma_dot_err = the noise
+    level; v linear with the given slips (fractions of V)."""
     fine = np.arange(-8.0, height + 8.0, 0.01)
     half = height / 2
-    true = gamma_b * (1 + (ratio - 1) * np.cosh((fine - half) / ell) / np.cosh(half / ell))
+    if ratio_high is None and ell_high is None:
+        true = gamma_b * (1 + (ratio - 1) * np.cosh((fine - half) / ell) / np.cosh(half / ell))
+    else:
+        r_hi, l_hi = ratio_high or ratio, ell_high or ell
+
+        def layer(z, r, lz):  # excess (r - 1) sinh(z/l)/sinh(H/l), z the distance to the far wall
+            return (r - 1) * (np.exp((z - height) / lz) - np.exp((-z - height) / lz)) / (
+                1 - np.exp(-2 * height / lz))
+
+        true = gamma_b * (1 + layer(height - fine, ratio, ell) + layer(fine, r_hi, l_hi))
     sigma = max(rel_noise, 1e-4) * gamma_b  # (noiseless: a small error for the weights)
-    rate = smooth(fine, true) + (correlated_noise(rng, fine, sigma) if rel_noise else 0.0)
+    rate = smooth(fine, true, width) + (correlated_noise(rng, fine, sigma, width) if rel_noise
+                                        else 0.0)
     y = (np.arange(int(height / 0.25)) + 0.5) * 0.25
     gd = np.interp(y, fine, rate)
     v_lo, v_hi = slip[0] * velocity, velocity * (1 - slip[1])
@@ -63,7 +76,7 @@ def plane_table(rng, *, ell=3.0, ratio=2.0, gamma_b=0.05, rel_noise=0.02, slip=(
     meta = {"case": {"name": "synthetic", "geometry": "plane_shear", "domain": {"H": height},
                      "loading": {"pressure": pressure, "wall_velocity": velocity}},
             "geometry_measured": {"H": height, "wall_velocity": velocity},
-            "coarse_graining": {"kernel": "gaussian", "width": WIDTH, "grain_diameter": 1.0,
+            "coarse_graining": {"kernel": "gaussian", "width": width, "grain_diameter": 1.0,
                                 "rho_s": 1.0, "span": [0.0, height]}}
     return table, meta
 
@@ -159,8 +172,11 @@ def test_scaling_recovers_the_ngf_exponent_and_amplitude():
         table["mu_err"] = 1e-4
         meta["case"]["name"] = f"run{k}"
         results.append(fit_wall_layer(table, meta))
-    scaling = rognon_scaling({r["case"]: r for r in results}, mu_s=mu_s)
+    scaling = rognon_scaling({r["case"]: r for r in results}, mu_s=mu_s, A=a_true)
     assert scaling["n_runs"] == 4
+    for run in scaling["runs"]:  # NGF's expectation l = xi = A d / sqrt(mu - mu_s), met
+        assert run["xi_ngf"] == pytest.approx(a_true / math.sqrt(run["mu_bulk"] - mu_s))
+        assert run["ell_over_xi"] == pytest.approx(1.0, rel=0.06)
     law = scaling["ell_law"]
     assert law["alpha"] == pytest.approx(0.5, abs=0.05)
     assert law["c"] == pytest.approx(a_true / math.sqrt(b), rel=0.1)
@@ -174,6 +190,86 @@ def test_scaling_needs_two_runs():
     out = rognon_scaling([fit])
     assert "ell_law" not in out
     assert any("need 2" in n for n in out["notes"])
+
+
+@pytest.mark.parametrize("width", [0.5, 1.0])
+def test_two_sided_layer_recovers_each_walls_ratio_and_the_shared_ell(width):
+    """Walls with different excesses (R = 1.6 low, 2.8 high; l = 2.5 d; H = 40 d), smoothed by
+    kernels of 0.5 and 1 d, 0.5 % correlated noise: the default two-sided model returns both R
+    and l; the symmetric model (one R for both walls) cannot fit it (chi2 many times larger)
+    and the walls are flagged as different."""
+    table, meta = plane_table(np.random.default_rng(21), ell=2.5, ratio=1.6, ratio_high=2.8,
+                              rel_noise=0.005, width=width)
+    fit = fit_wall_layer(table, meta)
+    assert fit["fit_model"] == "two_sided"
+    assert fit["determined"], fit["notes"]
+    assert fit["ell"] == pytest.approx(2.5, rel=0.05)
+    assert fit["ratio_low"] == pytest.approx(1.6, rel=0.03)
+    assert fit["ratio_high"] == pytest.approx(2.8, rel=0.03)
+    assert fit["ratio"] == pytest.approx(2.2, rel=0.03)  # the walls' mean
+    assert fit["gamma_dot_w_high"] == pytest.approx(0.05 * 2.8, rel=0.03)
+    assert fit["gamma_dot_b"] == pytest.approx(0.05, rel=0.02)
+    for key, true in (("ell", 2.5), ("ratio_low", 1.6), ("ratio_high", 2.8)):
+        assert abs(fit[key] - true) < 3 * fit[f"{key}_err"]
+    checks = fit["checks"]
+    assert checks["walls_differ"] is True
+    assert checks["ratio_difference"] == pytest.approx(1.2, rel=0.05)
+    assert checks["symmetric"]["chi2"] > 10 * fit["chi2"]
+    assert checks["ells_differ"] is False  # the independent fit finds one l at both walls
+    assert checks["independent"]["ell_low"] == pytest.approx(2.5, rel=0.1)
+    assert checks["independent"]["ell_high"] == pytest.approx(2.5, rel=0.1)
+    # model-free near-wall excesses tell the walls apart too
+    assert fit["near_wall_ratio_high"] > fit["near_wall_ratio_low"] + 0.3
+
+
+def test_symmetric_data_give_equal_walls_in_the_two_sided_fit():
+    table, meta = plane_table(np.random.default_rng(22), ell=3.0, ratio=2.0, rel_noise=0.005)
+    fit = fit_wall_layer(table, meta)
+    sym = fit_wall_layer(table, meta, model="symmetric")
+    assert fit["checks"]["walls_differ"] is False
+    assert fit["ratio_low"] == pytest.approx(2.0, rel=0.03)
+    assert fit["ratio_high"] == pytest.approx(2.0, rel=0.03)
+    assert fit["ell"] == pytest.approx(sym["ell"], rel=0.02)
+    assert sym["ratio"] == pytest.approx(2.0, rel=0.03)
+    assert "ratio_low" not in sym
+
+
+def test_independent_model_recovers_two_decay_lengths():
+    """l = 1.5 d at the low wall, 4 d at the high wall (H = 40): model 'independent' returns
+    both, and the two-sided default flags them as different."""
+    table, meta = plane_table(np.random.default_rng(23), ell=1.5, ratio=2.0, ell_high=4.0,
+                              ratio_high=1.8, rel_noise=0.003, width=0.5)
+    ind = fit_wall_layer(table, meta, model="independent")
+    assert ind["determined"], ind["notes"]
+    assert ind["ell_low"] == pytest.approx(1.5, rel=0.08)
+    assert ind["ell_high"] == pytest.approx(4.0, rel=0.08)
+    assert ind["ratio_low"] == pytest.approx(2.0, rel=0.05)
+    assert ind["ratio_high"] == pytest.approx(1.8, rel=0.05)
+    assert fit_wall_layer(table, meta)["checks"]["ells_differ"] is True
+
+
+def test_layers_filling_a_narrow_gap_are_not_determined():
+    """The default campaign's situation: H = 20 d, l = 5 d (H/l = 4), w = 1 d and 3 % noise on
+    ~5 kernel-independent samples: gamma_dot_b, R and l trade off (a pure cosh with no bulk fits
+    as well) and the fit says so instead of returning numbers."""
+    notes_seen = []
+    for seed in range(5):
+        table, meta = plane_table(np.random.default_rng(300 + seed), ell=5.0, ratio=1.8,
+                                  height=20.0, rel_noise=0.03)
+        fit = fit_wall_layer(table, meta)
+        assert fit["determined"] is False
+        notes_seen += fit["notes"]
+        assert fit["n_eff"] < 6
+    assert any("overlap" in n or "not determined" in n or "no bulk" in n for n in notes_seen)
+    # the model-free near-wall excess still sees the layer: the true profile's mean over
+    # 2.5 .. 4.5 d from the walls over its central-third mean is 1.16
+    assert fit["near_wall_ratio"] == pytest.approx(1.16, abs=0.06)
+
+
+def test_unknown_model_is_a_named_error():
+    table, meta = plane_table(np.random.default_rng(1))
+    with pytest.raises(WallLayerError, match="model 'cosh'.*symmetric, two_sided, independent"):
+        fit_wall_layer(table, meta, model="cosh")
 
 
 def test_bad_tables_are_named_errors():
