@@ -33,7 +33,8 @@ reach past the flowing grains; the bins within ``wall_margin`` of a wall, where 
 the kernel (phi, rho and gamma_dot drop), are left out.
 
 **Fit.** Weighted least squares on (gamma_dot_b, R [per wall], l [per wall]) with
-sigma = gamma_dot_err, from four starting l. Neighbouring
+sigma = the RMS of gamma_dot_err over +-2.5 d (``error_smoothing``: the block errors scatter by
+~30 % from bin to bin), from four starting l. Neighbouring
 bins are correlated by the kernel: of n bins spanning a length L, about
 n_eff = min(n, L / (2 sqrt(pi) w) + 1) are independent (as continuum.calibration), so the
 covariance (J^T J)^-1 is inflated by n / n_eff, and by the Birge ratio chi2_eff / dof_eff when that
@@ -408,7 +409,7 @@ def _check_summary(fit: dict) -> dict:
 
 def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | None = None,
                    slip_span: float = 3.0, deconvolve: bool = True,
-                   model: str = "two_sided") -> dict:
+                   model: str = "two_sided", error_smoothing: float = 2.5) -> dict:
     """Fit the wall-layer profile (2) (``model``: one of WALL_LAYER_MODELS) and the wall slip of
     one plane-shear field table.
 
@@ -419,7 +420,12 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
     line; the kernel's truncation by the wall reaches about 1.5 w past them: on the long test run,
     phi is within 2 % of its bulk there). ``slip_span``: length (d) of the near-wall bins of the
     slip extrapolation. ``deconvolve``: fit through the kernel (module docstring); False fits the
-    smoothed profile as it is.
+    smoothed profile as it is. ``error_smoothing`` (d): the weights' sigma is the RMS of
+    ``gamma_dot_err`` over the fitted bins within this distance (0: each bin's own). The
+    coarse-graining's errors come from 4-8 time blocks, so they scatter by ~30 % from bin to bin
+    (1/sqrt(2 (blocks - 1))); weighted by them, the few bins whose error came out low carry the
+    fit (on the campaign's runs l moved by up to 1.5 sigma). The RMS over +-2.5 d keeps the
+    errors' variation across the gap and removes that scatter.
 
     Returns a dict (lengths in d, rates in the table's units): ``model``, ``fit_model``
     (``model`` argument) and ``fit_model_meaning``, ``ell`` (l/d; ``independent``: the
@@ -437,7 +443,8 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
     ``near_wall_ratio_low/high[_err]`` each wall alone), ``H``, ``wall_velocity``,
     ``checks`` (the other models on the same bins: ``symmetric`` and ``independent``
     summaries, ``walls_differ`` (|R_high - R_low| > 2 sigma), ``ratio_difference[_err]``,
-    ``ells_differ`` (the independent fit's l's differ by > 2 sigma)),
+    ``ells_differ`` (the independent fit's l's differ by > 2 sigma)), ``steady``
+    (fields.json ``window.steady``; false adds a note, the fit is kept),
     ``slip`` (per wall: ``low``/``high`` with ``wall_velocity``, ``extrapolated_velocity[_err]``,
     ``slip_velocity[_err]``, ``slip_fraction[_err]``, ``bins``, ``range``;
     ``total_slip_fraction[_err]``, ``method``), ``determined`` (bool) and ``notes``.
@@ -469,13 +476,24 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
             f"{source_name(meta)}: only {n} bins with finite gamma_dot and gamma_dot_err > 0 "
             f"between y = {margin:g} and {height - margin:g} (H = {height:g}, wall margin "
             f"{wall_margin:g} d); need at least 6: a wider gap or a smaller wall_margin")
+    if not error_smoothing >= 0:
+        raise WallLayerError(f"error_smoothing {error_smoothing!r} must be >= 0 (d)")
     yu, ru, su = y[use], rate[use], rate_err[use]
+    if error_smoothing > 0:
+        su = np.array([math.sqrt(float(np.mean(su[np.abs(yu - yk) <= error_smoothing * d] ** 2)))
+                       for yk in yu])
     use_kernel = kernel if deconvolve else None
     notes: list[str] = []
     if kernel is None and deconvolve:
         notes.append("fields.json gives no coarse_graining kernel/width: the smoothed profile "
                      "is fitted as it is (not deconvolved)")
 
+    window = meta.get("window") if isinstance(meta.get("window"), Mapping) else {}
+    steady = window.get("steady")
+    if steady is False:
+        notes.append("the averaging window is not a steady state (fields.json window.steady "
+                     f"false: {window.get('steady_reason', 'no reason given')}): the profile "
+                     "may still drift")
     n_eff = independent_samples(n, float(np.ptp(yu)), width)
     main = _fit_profile(yu, ru, su, height, d, use_kernel, model, n_eff, width)
     notes += main["notes"]
@@ -580,6 +598,7 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
         "chi2": main["chi2"], "dof": main["dof"], "n_bins": n, "n_eff": n_eff,
         "error_scale": main["error_scale"],
         "range": [float(yu.min()), float(yu.max())], "wall_margin": wall_margin,
+        "error_smoothing": error_smoothing,
         "deconvolved": ({"kernel": kernel.name, "width": kernel.width}
                         if use_kernel is not None else None),
         "kernel_factor": cosh_moment(use_kernel, ell) if use_kernel is not None else 1.0,
@@ -587,6 +606,7 @@ def fit_wall_layer(table: pd.DataFrame, meta: Mapping, *, wall_margin: float | N
         "H": height, "wall_velocity": velocity,
         "slip": slip,
         "checks": checks,
+        "steady": steady if isinstance(steady, bool) else None,
         "determined": determined,
         "notes": notes,
     })
@@ -631,6 +651,8 @@ def rognon_scaling(results: Sequence[Mapping] | Mapping[str, Mapping], *,
     Returns ``runs`` (case, I, I_err, ell, ell_err, ratio, ratio_err[, A_wall, A_wall_err]),
     ``n_runs``, ``ell_law`` and ``ratio_law`` (c, c_err, alpha, alpha_err, chi2, dof) when at
     least 2 runs at distinct I are determined, ``alpha_ngf``, ``alpha_consistent_with_ngf``,
+    ``alpha_tells_ngf_from_constant`` (false, with a note, when alpha is within 2 sigma of both 0
+    and 1/2),
     [``A_wall``, ``A_wall_err``], ``skipped`` (case: reason) and ``notes``.
     """
     items = list(results.values()) if isinstance(results, Mapping) else list(results)
@@ -679,6 +701,13 @@ def rognon_scaling(results: Sequence[Mapping] | Mapping[str, Mapping], *,
             notes.append("some runs have gamma_dot_w <= gamma_dot_b: no power law for R - 1")
         law = out["ell_law"]
         out["alpha_consistent_with_ngf"] = bool(abs(law["alpha"] - 0.5) <= 2 * law["alpha_err"])
+        # whether the runs can tell NGF's 1/2 from no I dependence at all
+        out["alpha_tells_ngf_from_constant"] = not (
+            abs(law["alpha"]) <= 2 * law["alpha_err"] and out["alpha_consistent_with_ngf"])
+        if not out["alpha_tells_ngf_from_constant"]:
+            notes.append(f"alpha = {law['alpha']:.2g} +- {law['alpha_err']:.2g}: within 2 sigma "
+                         "of both 0 (l independent of I) and NGF's 1/2: the runs do not measure "
+                         "the exponent")
         if law["dof"] == 0:
             notes.append("2 runs: the power laws pass through both points (no dof; errors from "
                          "the runs' errors only)")

@@ -1,6 +1,8 @@
 """Wall layers and slip of plane shear (continuum/wall_layers.py): synthetic recovery of the
 cosh profile's l and gamma_dot_w/gamma_dot_b through the coarse-graining kernel, with correlated
-noise; slip from a v profile with known slip; the scaling with I; bad input."""
+noise; walls with different wall values (the two-sided default) or different l (the independent
+check); the degenerate narrow gap flagged; noisy block errors; slip from a v profile with known
+slip; the scaling with I and NGF's xi; bad input."""
 
 from __future__ import annotations
 
@@ -181,8 +183,23 @@ def test_scaling_recovers_the_ngf_exponent_and_amplitude():
     assert law["alpha"] == pytest.approx(0.5, abs=0.05)
     assert law["c"] == pytest.approx(a_true / math.sqrt(b), rel=0.1)
     assert scaling["alpha_consistent_with_ngf"] is True
+    assert scaling["alpha_tells_ngf_from_constant"] is True
     assert scaling["A_wall"] == pytest.approx(a_true, rel=0.05)
     assert abs(scaling["ratio_law"]["alpha"]) < 3 * scaling["ratio_law"]["alpha_err"] + 0.05
+
+
+def test_scaling_says_when_the_exponent_is_not_measured():
+    """Three runs whose l scatter by ~40 % (as the wall-layer campaign's): the power law's alpha
+    is within 2 sigma of 0 and of 1/2, and the scaling says the exponent is not measured."""
+    runs = [{"case": f"r{k}", "determined": True, "I_bulk": i, "I_bulk_err": 0.01 * i,
+             "ell": ell, "ell_err": 0.35 * ell, "ratio": 2.0, "ratio_err": 0.3}
+            for k, (i, ell) in enumerate(((0.03, 5.0), (0.08, 2.0), (0.16, 4.0)))]
+    out = rognon_scaling(runs)
+    law = out["ell_law"]
+    assert abs(law["alpha"]) < 2 * law["alpha_err"]
+    assert out["alpha_consistent_with_ngf"] is True
+    assert out["alpha_tells_ngf_from_constant"] is False
+    assert any("do not measure the exponent" in n for n in out["notes"])
 
 
 def test_scaling_needs_two_runs():
@@ -264,6 +281,35 @@ def test_layers_filling_a_narrow_gap_are_not_determined():
     # the model-free near-wall excess still sees the layer: the true profile's mean over
     # 2.5 .. 4.5 d from the walls over its central-third mean is 1.16
     assert fit["near_wall_ratio"] == pytest.approx(1.16, abs=0.06)
+
+
+def test_error_smoothing_removes_the_scatter_of_block_errors():
+    """Block errors from 5 blocks scatter by ~35 % (sigma_k = sigma sqrt(chi2_4 / 4)): weights
+    from them are noisy. The running RMS over +-2.5 d gives back the true sigma within ~10 % in
+    every bin, and the fit with it recovers l and both R; with constant errors it changes
+    nothing."""
+    rng = np.random.default_rng(31)
+    table, meta = plane_table(rng, ell=2.5, ratio=1.6, ratio_high=2.4, rel_noise=0.01, width=0.5)
+    sigma = table["gamma_dot_err"].to_numpy()
+    same = fit_wall_layer(table, meta)
+    raw_weights = fit_wall_layer(table, meta, error_smoothing=0.0)
+    assert same["ell"] == pytest.approx(raw_weights["ell"], rel=1e-9)
+    assert same["error_smoothing"] == 2.5
+    noisy = table.copy()
+    noisy["gamma_dot_err"] = sigma * np.sqrt(rng.chisquare(4, len(sigma)) / 4)
+    fit = fit_wall_layer(noisy, meta)
+    assert fit["determined"], fit["notes"]
+    for key, true in (("ell", 2.5), ("ratio_low", 1.6), ("ratio_high", 2.4)):
+        assert abs(fit[key] - true) < 2.5 * fit[f"{key}_err"]
+        assert fit[key] == pytest.approx(true, rel=0.1)
+    with pytest.raises(WallLayerError, match="error_smoothing -1"):
+        fit_wall_layer(table, meta, error_smoothing=-1)
+    assert same["steady"] is None
+    unsteady = {**meta, "window": {"steady": False, "steady_reason": "velocity drifts"}}
+    flagged = fit_wall_layer(table, unsteady)
+    assert flagged["steady"] is False
+    assert any("not a steady state" in n and "velocity drifts" in n for n in flagged["notes"])
+    assert flagged["ell"] == pytest.approx(same["ell"], rel=1e-12)
 
 
 def test_unknown_model_is_a_named_error():

@@ -32,6 +32,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 CI = ROOT / "config" / "ci.yaml"
+WALL_LAYERS = ROOT / "config" / "wall_layers.yaml"
 DEFAULT = ROOT / "config" / "config.yaml"
 
 # rule -> jobs per case (None: one job per campaign); solve_driven: 2 models x (stress, near_wall)
@@ -191,7 +192,7 @@ def test_invalid_config_stops_before_any_job(tmp_path, what):
 
 
 def test_valid_configs_pass_case_validation():
-    for path in (DEFAULT, CI):
+    for path in (DEFAULT, CI, WALL_LAYERS):
         config = yaml.safe_load(path.read_text())
         names = [merged(config, c)["name"] for c in config["cases"]]
         assert len(set(names)) == len(names) >= 3
@@ -235,7 +236,8 @@ def test_campaigns_span_the_inertial_numbers():
 
 # --- the DAG ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("config", [DEFAULT, CI], ids=["default", "ci"])
+@pytest.mark.parametrize("config", [DEFAULT, CI, WALL_LAYERS],
+                         ids=["default", "ci", "wall_layers"])
 def test_dry_run_lists_expected_jobs(tmp_path, config):
     proc = snakemake("-n", "--configfile", str(config), "--directory", str(tmp_path))
     assert proc.returncode == 0, output(proc)
