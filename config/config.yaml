@@ -7,9 +7,9 @@
 #     cannot produce (a plug) and NGF can;
 #   * plane shear under gravity (the stress ratio falls with depth, H = 24): creep below the
 #     yielded upper layer.
-# Wall clock on a 2-core machine (snakemake --cores 2): ~14 minutes measured for the earlier
-# lengths (2026-12-21, clean clone, 81 steps), set by the DEM runs; annular_W0.2 (2132 disks) to
-# strain 8 takes ~8.5 minutes alone and annular_W0.05 ~7.5, so ~17 minutes now (estimate).
+# Expected wall clock on a 2-core machine (snakemake --cores 2): ~17 minutes, set by the DEM runs
+# (estimate: ~14 minutes measured for the earlier run lengths, 2026-12-21, clean clone, 81 steps;
+# annular_W0.2, 2132 disks, to strain 8 takes ~8.5 minutes alone, annular_W0.05 ~7.5).
 # The annulus creeps beyond r ~ r_inner sqrt(mu_wall/mu_s): in annular_W0.2 the coarse-grained
 # mu falls below mu_s (0.23) from r = 11.0 on, 74 % of the gap (mu 0.05 at the outer ring;
 # gamma_dot 0.11 in the shear band, 4e-4 at r = 16, above 2 standard errors across the gap).
