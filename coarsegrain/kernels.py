@@ -20,20 +20,23 @@ import math
 
 import numpy as np
 
-_ERF = np.frompyfunc(math.erf, 1, 1)
-_ERFC = np.frompyfunc(math.erfc, 1, 1)
-
 
 def ndtr(x):
     """Phi(x), the standard normal CDF, elementwise (scipy.special.ndtr's formula on the C
     library's erf / erfc: equal to it to round-off; no scipy import): 1/2 + erf(x/sqrt 2)/2 where
-    |x| < sqrt 2, else erfc(|x|/sqrt 2)/2 (or 1 minus it, x > 0), exact in the far tail."""
+    |x| < sqrt 2, else erfc(|x|/sqrt 2)/2 (or 1 minus it, x > 0), exact in the far tail. Each
+    element gets the one of math.erf / math.erfc that its branch takes (a Python call per
+    element: the kernel samples at the end of a window are ~4·10^4 of them)."""
     x = np.asarray(x, dtype=float)
     z = x * math.sqrt(0.5)
     a = np.abs(z)
-    tail = 0.5 * np.asarray(_ERFC(a), dtype=float)
-    out = np.where(a < 1.0, 0.5 + 0.5 * np.asarray(_ERF(z), dtype=float),
-                   np.where(x > 0, 1.0 - tail, tail))
+    near = a < 1.0
+    far = ~near
+    out = np.empty(x.shape)
+    zn, af = z[near].tolist(), a[far].tolist()
+    out[near] = 0.5 + 0.5 * np.fromiter(map(math.erf, zn), float, len(zn))
+    tail = 0.5 * np.fromiter(map(math.erfc, af), float, len(af))
+    out[far] = np.where(x[far] > 0, 1.0 - tail, tail)
     return out if out.ndim else float(out)
 
 
