@@ -37,6 +37,7 @@ import argparse  # noqa: E402
 import functools  # noqa: E402
 import gzip  # noqa: E402
 import importlib  # noqa: E402
+import inspect  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -112,7 +113,10 @@ def main():
         old_geo = importlib.import_module(f"{args.before.name}.geometry")
         old_kern = importlib.import_module(f"{args.before.name}.kernels")
         old_readers = importlib.import_module(f"{args.before.name}.readers")
-        accs = {" [before]": (old.ProfileAccumulator, old_geo.profile_geometry("plane_shear"),
+        old_cls = old.ProfileAccumulator  # on its compiled deposits too, where it has the choice
+        if "compiled" in inspect.signature(old_cls).parameters:
+            old_cls = functools.partial(old_cls, compiled=True)
+        accs = {" [before]": (old_cls, old_geo.profile_geometry("plane_shear"),
                               old_kern.make_kernel("gaussian", 1.0), old_readers),
                 " [after]": accs[""]}
     n, nf = args.grains, args.frames
