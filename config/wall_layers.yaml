@@ -1,16 +1,15 @@
 # Wall-layer campaign (docs/calibration.md "Wall layers", issue 18): 2D plane shear between rough
-# walls in a gap twice the default's (H = 40 d), at three wall speeds (bulk I = 0.03, 0.08, 0.16),
-# coarse-grained with a narrow kernel (w = 0.5 d: ~22 kernel-independent samples across the gap).
-# In the default campaign's H = 20 d the layers (l ~ 2-6 d) fill the gap and gamma_dot_b,
-# gamma_dot_w/gamma_dot_b and l are degenerate; here the wall-layer fit of every run is determined.
-# Expected wall clock on a 2-core machine (snakemake --cores 1): ~12 minutes, nearly all DEM:
-# measured 2026-12-22 on the shared 2-core machine (load ~3): DEM 246 s (wl_V8), 148 s (wl_V4),
-# 225 s (wl_V2), the rest ~100 s. Steps = strain H/(V dt) + prepare_time/dt (dt = 2.57e-4,
-# 822 disks): 3.7e6 shear + 1.75e6 preparation steps, 4.4e9 atom-steps.
-#   snakemake --configfile config/wall_layers.yaml --cores 1
+# walls in a gap twice the default's (H = 40 d), at four wall speeds (bulk I = 0.017, 0.03, 0.08,
+# 0.16), coarse-grained with a narrow kernel (w = 0.5 d: ~22 kernel-independent samples across
+# the gap). In the default campaign's H = 20 d the layers (l ~ 2-6 d) fill the gap and
+# gamma_dot_b, gamma_dot_w/gamma_dot_b and l are degenerate; here the wall-layer fit of every run
+# is determined.
+# Expected wall clock on a 2-core machine (snakemake --cores 2): ~10 minutes, nearly all DEM
+# (measured 2026-12-22, clean clone: 5 min 50 s + 4 min 30 s after a failed V = 16 run, which
+# lost grains). Steps = strain H/(V dt) + prepare_time/dt (dt = 2.57e-4, 822 disks).
+#   snakemake --configfile config/wall_layers.yaml
 # The averaged strain is set by the time correlation of the profile (tau_int ~ 3 strain units at
-# V = 4 and 8, 1 at V = 2). I ~ 0.01 would need V ~ 0.5 and ~3e6 steps per 10 strain: beyond this
-# campaign's budget.
+# V = 4 and 8, 1 at V = 2).
 # Stands alone: given with --configfile it replaces config/config.yaml (nothing is inherited).
 
 results: results/wall_layers
@@ -38,6 +37,10 @@ cases:
      run: {strain: 36.0, dumps: 240}}
   - {name: wl_V2, geometry: plane_shear, loading: {wall_velocity: 2.0},
      run: {strain: 20.0, dumps: 160}}
+  # the low end of the I range, for the exponent of l/d against I (V = 16 loses grains: the
+  # top wall lifts off)
+  - {name: wl_V1, geometry: plane_shear, loading: {wall_velocity: 1.0},
+     run: {strain: 20.0, dumps: 160}}
 
 coarse_graining:
   kernel: gaussian
@@ -49,7 +52,7 @@ coarse_graining:
 calibration:
   law: linear
   wall_margin: 5
-  cases: [wl_V8, wl_V4, wl_V2]
+  cases: [wl_V8, wl_V4, wl_V2, wl_V1]
   method: both
   # plane shear alone measures A only through its wall layers: the NGF wall fluidity g_w at both
   # walls of every run fitted jointly with A (the NGF reading of the wall layers; 4 s)
