@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import math
+from typing import NamedTuple
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -295,8 +296,17 @@ def read_block_values(path: str | Path, meta: dict, coord: str, x: np.ndarray
     return {c: table[c].to_numpy(float).reshape(nb, x.size) for c in names}
 
 
-def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> tuple[dict, str]:
-    """(case for the steady solver, where its loading came from) for one field table.
+class SolverCase(NamedTuple):
+    """What :func:`solver_case` returns: the case, where its loading came from (for the
+    output), and the solve stage's drive that loaded it (``None``: the case's own loading)."""
+
+    case: dict
+    source: str
+    drive: str | None
+
+
+def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> SolverCase:
+    """(case for the steady solver, where its loading came from, drive used) for one table.
 
     The table's case with ``material``'s law and A (mu_s, b | mu_2, I_0, A), built by the
     function that ``continuum solve --calibration ... --dem-fields --drive DRIVE`` uses,
@@ -306,10 +316,10 @@ def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> t
     (coarsegrain.measured): the inverse fit and the solve stage solve the same problem
     (tests/test_calibration_nonlocal.py). ``drive`` is one of the solve stage's drives
     (``wall``, ``stress``, ``near_wall``; a gravity-driven geometry has no wall drive to
-    replace, so ``stress`` means ``wall`` there); the source string names the drive used
-    (``... (drive near_wall)``: the solved v must then be shifted by the fixed wall's near-wall
-    velocity, :func:`continuum.__main__.near_wall_shift`); where the table lacks the drive's
-    keys the measured wall speed drives it (said in the source). Fallbacks for tables that the
+    replace, so ``stress`` means ``wall`` there); ``drive`` of the result is the drive used
+    (``near_wall``: the solved v must then be shifted by the fixed wall's near-wall velocity,
+    :func:`continuum.__main__.near_wall_shift`); where the table lacks the drive's keys the
+    measured wall speed drives it (``wall``, said in the source). Fallbacks for tables that the
     solve stage refuses: without ``geometry_measured.phi``, phi is the table's mean solid
     fraction away from the walls (:meth:`FieldProfile.mean_phi`); a table written before
     ``geometry_measured`` held the annulus' radii and the chute's W (only the gap ``H``) gets
@@ -342,7 +352,7 @@ def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> t
                 f"; {drive} keys missing" if k else "")
             if notes:
                 source += "; " + "; ".join(notes)
-            return validate_case(solved, str(profile.path)), source
+            return SolverCase(validate_case(solved, str(profile.path)), source, used)
         case = apply_calibration(case, material, str(profile.path))
         gap = profile.measured.get("H")
         if case["geometry"] == "annular_shear" and isinstance(gap, int | float) and gap > 0:
@@ -355,4 +365,4 @@ def solver_case(profile: FieldProfile, material: dict, drive: str = "wall") -> t
         case = apply_calibration(case, material, str(profile.path))
     if notes:
         source += "; " + "; ".join(notes)
-    return validate_case(case, str(profile.path)), source
+    return SolverCase(validate_case(case, str(profile.path)), source, None)

@@ -251,7 +251,7 @@ class Problem:
     def case_residuals(self, data: CaseData, values: dict) -> np.ndarray:
         prof = data.profile
         drive = "wall" if self.opts.drive == "fitted" else self.opts.drive
-        case, source = solver_case(prof, self.material(values), drive)
+        case, source, drive_used = solver_case(prof, self.material(values), drive)
         if data.drive_key and data.drive_key in case["loading"]:
             case["loading"][data.drive_key] *= data.drive_scale
             source += "; drive and fixed-wall slip fitted"
@@ -263,7 +263,7 @@ class Problem:
         x_bins = prof.x[data.used]
         try:
             table = solve(case, "nonlocal", self.opts.nodes).table
-            if "(drive near_wall)" in source:  # v of the fixed wall(s): the DEM's near-wall v
+            if drive_used == "near_wall":  # v of the fixed wall(s): the DEM's near-wall v
                 near_wall_shift(table, case["geometry"], prof.coordinate, prof.measured,
                                 prof.path.with_suffix(".json"))
             x = table[prof.coordinate].to_numpy()
@@ -333,24 +333,6 @@ class Problem:
         residuals(result.x)
         return result.x[:n], result.jac.toarray() if hasattr(result.jac, "toarray") \
             else np.asarray(result.jac)
-
-    def drive_jacobian(self, theta, r0: np.ndarray) -> list[np.ndarray]:
-        """Columns d residuals / d log s of the fitted drive scales (forward differences)."""
-        values = self.values(theta)
-        columns = []
-        for k, data in enumerate(self.cases):
-            if not data.drive_key:
-                continue
-            kept, step = data.drive_scale, 1e-4
-            data.drive_scale = kept * math.exp(step)
-            column = np.zeros_like(r0)
-            start = sum(2 * int(c.used.sum()) for c in self.cases[:k])
-            block = self.case_residuals(data, values)
-            column[start:start + block.size] = (block - r0[start:start + block.size]) / step
-            data.drive_scale = kept
-            self.case_residuals(data, values)  # restore the case's shift
-            columns.append(column)
-        return columns
 
     def values(self, theta) -> dict:
         return dict(self.params) | dict(zip(self.free, map(float, theta), strict=True))
@@ -439,7 +421,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     phi = scan(others)
     theta = refine(problem, grid, phi, others, lower, upper)
     if fitted_drive:  # A (and the others) jointly with the drives, from the scan's minimum
-        theta, _ = problem.joint_fit(theta, lower, upper)
+        theta, J_joint = problem.joint_fit(theta, lower, upper)
     if fitted_drive or len(free) > 1:
         phi = scan(list(theta[1:]))  # the scan at the other parameters' best values
     A = float(theta[0])
@@ -449,17 +431,21 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     fm = problem.objective([A - h, *theta[1:]])
     curvature = (fp - 2 * f0 + fm) / h**2
     error_curvature = math.sqrt(2.0 / curvature) if curvature > 0 else math.inf
-    # Jacobian (forward differences) for the joint covariance and the local law's propagation
+    # Jacobian for the joint covariance and the local law's propagation: with the drives
+    # fitted, the joint least squares' own (at its solution; the drives' columns d r / d log s),
+    # else forward differences
     r0 = problem.residuals(theta)
-    jac = []
-    for i in range(theta.size):
-        step = 1e-4 * max(abs(theta[i]), 1e-3)
-        trial = theta.copy()
-        trial[i] += step
-        jac.append((problem.residuals(trial) - r0) / step)
-    J = np.array(jac).T
-    drive_columns = problem.drive_jacobian(theta, r0) if fitted_drive else []
-    J_all = np.column_stack([J, *drive_columns]) if drive_columns else J
+    if fitted_drive:
+        J_all = J_joint
+    else:
+        jac = []
+        for i in range(theta.size):
+            step = 1e-4 * max(abs(theta[i]), 1e-3)
+            trial = theta.copy()
+            trial[i] += step
+            jac.append((problem.residuals(trial) - r0) / step)
+        J_all = np.array(jac).T
+    J = J_all[:, :theta.size]
     try:
         gauss_newton = np.linalg.inv(J.T @ J)
         # the sandwich over A, the other free parameters and the fitted drives: A's error

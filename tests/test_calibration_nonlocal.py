@@ -169,9 +169,17 @@ def test_inverse_fit_solves_the_case_of_the_solve_stage(tmp_path):
     (tmp_path / "calibration.json").write_text(json.dumps(material))
     profile = read_field_profile(path)
     assert profile.mean_phi() == pytest.approx(0.8)
-    inverse_case, source = solver_case(profile, material)
+    inverse_case, source, drive = solver_case(profile, material)
     solve_case = dem_solver_case(load_case(tmp_path / "case.yaml"), path, material)
     assert inverse_case == solve_case and source == "geometry_measured (drive wall)"
+    assert drive == "wall"
+    # the drive used is data: near_wall only where the table has the near-wall velocities
+    missing = solver_case(profile, material, "near_wall")
+    assert missing.drive == "wall" and "near_wall keys missing" in missing.source
+    meta["geometry_measured"] |= {"v_near_low": 0.1, "v_near_high": 0.9}
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    near = solver_case(read_field_profile(path), material, "near_wall")
+    assert near.drive == "near_wall" and near.case["loading"]["wall_velocity"] == pytest.approx(0.8)
     assert inverse_case["material"]["phi"] == 0.77 and inverse_case["domain"]["H"] == 29.5
     out = tmp_path / "solved.csv"
     done = subprocess.run([sys.executable, "-m", "continuum", "solve", str(tmp_path / "case.yaml"),
@@ -183,7 +191,7 @@ def test_inverse_fit_solves_the_case_of_the_solve_stage(tmp_path):
     # a table without geometry_measured.phi: the mean of its phi column
     del meta["geometry_measured"]["phi"]
     path.with_suffix(".json").write_text(json.dumps(meta))
-    fallback, source = solver_case(read_field_profile(path), material)
+    fallback, source, _ = solver_case(read_field_profile(path), material)
     assert fallback["material"]["phi"] == pytest.approx(0.8) and "mean" in source
 
 
