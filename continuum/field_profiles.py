@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import NamedTuple
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
