@@ -308,7 +308,7 @@ def _convert(args) -> int:
 
 
 def _grid(args, case, own=None) -> int:
-    from .grid2d import GRID_SUFFIXES, grid_fields_widths, write_grid
+    from .grid2d import GRID_SUFFIXES, grid_block_file, grid_fields_widths, write_grid
 
     out = Path(args.out)
     if out.suffix not in GRID_SUFFIXES:  # before reading any frame
@@ -318,13 +318,16 @@ def _grid(args, case, own=None) -> int:
     results = _warning_once(lambda: grid_fields_widths(
         args.inputs, case, kernel=args.kernel, widths=widths, bins_x=args.bins_x,
         bins_y=args.bins_y, skip_time=args.skip, skip_strain=args.skip_strain, dt=args.dt,
-        show_progress=not args.quiet, reader=args.reader, read_ahead=args.read_ahead, own=own))
+        show_progress=not args.quiet, reader=args.reader, read_ahead=args.read_ahead, own=own,
+        blocks=True))
     done = []
-    for w, (xc, yc, fields, meta, x_avg) in zip(widths, results, strict=True):
+    for w, (xc, yc, fields, meta, x_avg, blocks) in zip(widths, results, strict=True):
         path = out if args.widths is None else out.with_name(f"{out.stem}_w{w:g}{out.suffix}")
-        path, js = write_grid(path, xc, yc, fields, meta, axes=tuple(meta["axes"]))
+        path, js = write_grid(path, xc, yc, fields, meta, axes=tuple(meta["axes"]),
+                              blocks=blocks)
         print(f"coarsegrain: wrote {path} ({len(xc)} x {len(yc)} bins, {meta['frames']} "
-              f"frames) and {js}", file=sys.stderr)
+              f"frames), {js} and {grid_block_file(path).name} ({meta['blocks']} blocks)",
+              file=sys.stderr)
         done.append((w, yc, x_avg, meta))
     if args.widths is not None:
         _grid_scan_summary(out, done)

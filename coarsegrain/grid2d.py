@@ -203,10 +203,15 @@ class GridAccumulator:
     def frames(self) -> int:
         return self.sums.frames
 
-    def fields(self) -> dict[str, np.ndarray]:
+    def fields(self, with_blocks: bool = False):
         """Window-mean fields, each (bins_x, bins_y), and their block errors ``<field>_err``;
         also sets ``x_averages``: per field its mean over x (bins_y,) and the standard error of
-        that mean over the blocks (the x-averaged profile's own error, smaller than a bin's)."""
+        that mean over the blocks (the x-averaged profile's own error, smaller than a bin's).
+        ``with_blocks``: (fields, per-block fields), the latter {name: (blocks, bins_x, bins_y)}
+        for the :data:`.pipeline.BLOCK_FIELDS` the grid has (each block's fields derived from
+        its own mean sums: the values whose scatter gives ``<field>_err``)."""
+        from .pipeline import BLOCK_FIELDS
+
         if not self.frames:
             raise DumpError("no frames in the averaging window")
         length, tau, enough = self.series.block_length(self.frames)
@@ -218,8 +223,11 @@ class GridAccumulator:
         out = self._derive(self.sums.mean())
         per_block = [self._derive(b) for b in blocks]
         self.x_averages = {}  # name -> (x-mean (bins_y,), its standard error over the blocks)
+        stacked_all = {}  # the BLOCK_FIELDS' block values (blocks, bins_x, bins_y)
         for name in list(out):
             stacked = np.stack([b[name] for b in per_block]) if per_block else None
+            if stacked is not None and name in BLOCK_FIELDS:
+                stacked_all[name] = stacked
             out[f"{name}_err"] = (standard_error(stacked) if per_block
                                   else np.full_like(out[name], np.nan))
             with warnings.catch_warnings():  # y rows without grains: NaN, silently
@@ -230,7 +238,10 @@ class GridAccumulator:
                     else np.full(len(self.yc), np.nan))
         self.block_info = {"tau_int_frames": tau, "blocks": len(blocks),
                            "block_frames": max(length, self.sums.block_len)}
-        return out
+        if not with_blocks:
+            return out
+        empty = np.empty((0, len(self.xc), len(self.yc)))
+        return out, {name: stacked_all.get(name, empty) for name in BLOCK_FIELDS if name in out}
 
     def _derive(self, mean: np.ndarray) -> dict[str, np.ndarray]:
         """Fields of mean kernel sums (bins_x, bins_y, channels): :func:`.fields.from_grid_sums`."""
@@ -259,7 +270,8 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
                        widths=(1.0,), bins_x: int = 40, bins_y: int = 40,
                        skip_time: float | None = None, skip_strain: float | None = None,
                        dt: float | None = None, show_progress: bool = False,
-                       reader: str = "fast", read_ahead: int | None = None, own=None):
+                       reader: str = "fast", read_ahead: int | None = None, own=None,
+                       blocks: bool = False):
     """:func:`grid_fields` for several kernel widths from one pass over the frames: each frame is
     read and its points and weights (:func:`grid_deposits`) made once, then summed with every
     width's kernel on the same bins. A list of (x centres, y centres, fields, metadata,
@@ -267,7 +279,9 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
     ``reader``: ``fast`` or ``mdanalysis`` for the atom dumps (readers.iter_atom_dump);
     ``read_ahead``: frames read ahead by a second thread (:func:`.readers.run_frames`;
     default 2, 0: read in this thread). ``own``: a user's own run (:class:`.foreign.OwnRun`;
-    its maps, geometry and the first frames' checks)."""
+    its maps, geometry and the first frames' checks). ``blocks``: each item also holds the
+    per-block fields (:meth:`GridAccumulator.fields` ``with_blocks``; :func:`write_grid` writes
+    them beside the grid)."""
     from pathlib import Path
 
     from .geometry import profile_geometry
@@ -337,15 +351,70 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
                 "stress_source": "contact" if acc.have_contacts else None}
         if len(widths) > 1:
             meta["one_pass_widths"] = widths
-        fields = acc.fields()
+        fields = acc.fields(with_blocks=blocks)
+        per_block = ()
+        if blocks:
+            fields, per_block = fields[0], (fields[1],)
         meta.update(acc.block_info)
-        out.append((acc.xc, acc.yc, fields, meta, acc.x_averages))
+        out.append((acc.xc, acc.yc, fields, meta, acc.x_averages, *per_block))
     return out
 
 
-def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
+def grid_block_file(out):
+    """Where the block values of the grid ``out`` go: ``<stem>_blocks.npz`` beside a ``.npz``
+    grid, ``<stem>_blocks.csv.gz`` beside a ``.csv`` one."""
+    from pathlib import Path
+
+    out = Path(out)
+    suffix = ".npz" if out.suffix == ".npz" else ".csv.gz"
+    return out.with_name(f"{out.stem}_blocks{suffix}")
+
+
+def write_grid_blocks(out, xc, yc, blocks: dict, meta: dict, axes=("x", "y")) -> dict:
+    """Write each time block's fields ``blocks`` ({name: (blocks, bins_x, bins_y)}) beside the
+    grid ``out`` (:func:`grid_block_file`), whole or not at all; returns its declaration for the
+    grid's JSON ``block_values`` (the profiles' key names: ``file``, ``n_blocks``,
+    ``block_frames``, ``fields``, and ``rows`` (CSV) or ``arrays`` (npz)). ``.npz``: arrays
+    ``block_<field>`` (blocks, bins_x, bins_y) and the axes' centres; ``.csv.gz``: long format,
+    columns ``block``, the two axes, the fields, block-major rows (block 0's bins in the grid's
+    x-major order, then block 1's, ...), the grid's number format."""
+    from granular_case.io import atomic_write
+
+    from .pipeline import write_gzip_table
+
+    path = grid_block_file(out)
+    names = list(blocks)
+    nb = int(meta.get("blocks", 0))
+    xc, yc = np.asarray(xc, float), np.asarray(yc, float)
+    for name in names:
+        if blocks[name].shape != (nb, len(xc), len(yc)):
+            raise ValueError(f"block values of {name}: shape {blocks[name].shape}, the grid "
+                             f"has {nb} blocks of {len(xc)} x {len(yc)} bins")
+    decl = {"file": path.name, "n_blocks": nb, "block_frames": meta.get("block_frames"),
+            "fields": names}
+    if path.suffix == ".npz":
+        arrays = {axes[0]: xc, axes[1]: yc, **{f"block_{k}": v for k, v in blocks.items()}}
+        atomic_write(path, lambda f: np.savez(f, **arrays), binary=True)
+        decl["arrays"] = (f"block_<field>: (n_blocks, bins_x, bins_y); {axes[0]}, {axes[1]}: "
+                          "the bin centres")
+    else:
+        gx, gy = np.meshgrid(xc, yc, indexing="ij")
+        table = {"block": np.repeat(np.arange(nb), gx.size), axes[0]: np.tile(gx.ravel(), nb),
+                 axes[1]: np.tile(gy.ravel(), nb),
+                 **{k: np.asarray(v, float).reshape(-1) for k, v in blocks.items()}}
+        write_gzip_table(path, table)
+        decl["rows"] = ("block-major: block 0's bins in the grid's order (x-major), then "
+                        "block 1's, ...")
+    return decl
+
+
+def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y"), blocks=None):
     """``.npz`` (arrays x, y and each field (bins_x, bins_y)) or ``.csv`` (long format: one row
-    per (x, y) bin), and ``<stem>.json`` with the metadata."""
+    per (x, y) bin), and ``<stem>.json`` with the metadata, each whole or not at all.
+    ``blocks``: each time block's fields ({name: (blocks, bins_x, bins_y)}, as
+    :meth:`GridAccumulator.fields` ``with_blocks`` gives them), written first beside the grid
+    (:func:`write_grid_blocks`) and declared in the JSON's ``block_values``; the grid file is
+    the same with or without them."""
     from pathlib import Path
 
     from granular_case.io import atomic_write, write_json, write_table_csv
@@ -353,17 +422,19 @@ def write_grid(out, xc, yc, fields: dict, meta: dict, axes=("x", "y")):
     from .pipeline import FLOAT_FORMAT
 
     out = Path(out)
+    if out.suffix not in GRID_SUFFIXES:
+        raise DumpError(f"{out}: output must end in {' or '.join(GRID_SUFFIXES)}")
     out.parent.mkdir(parents=True, exist_ok=True)
+    if blocks is not None:
+        meta = dict(meta, block_values=write_grid_blocks(out, xc, yc, blocks, meta, axes))
     if out.suffix == ".csv":  # the field table's CSV format (x-major rows, %.10g, NaN empty)
         gx, gy = np.meshgrid(xc, yc, indexing="ij")
         table = {axes[0]: gx.ravel(), axes[1]: gy.ravel(),
                  **{k: v.ravel() for k, v in fields.items()}}
         atomic_write(out, lambda f: write_table_csv(f, table, FLOAT_FORMAT))
     else:
-        if out.suffix not in GRID_SUFFIXES:
-            raise DumpError(f"{out}: output must end in {' or '.join(GRID_SUFFIXES)}")
-        with open(out, "wb") as f:
-            np.savez(f, **{axes[0]: xc, axes[1]: yc}, **fields)
+        atomic_write(out, lambda f: np.savez(f, **{axes[0]: xc, axes[1]: yc}, **fields),
+                     binary=True)
     js = out.with_suffix(".json")
     write_json(js, meta)
     return out, js

@@ -348,22 +348,27 @@ def block_file(out: str | Path) -> Path:
     return out.with_name(f"{out.stem}_blocks.csv.gz")
 
 
+def write_gzip_table(path: str | Path, table: dict) -> Path:
+    """``table`` (a dict of columns) as gzip CSV in the field table's number format
+    (:data:`FLOAT_FORMAT`), gzip header time 0 (the same bytes for the same data), whole or not
+    at all (:func:`granular_case.io.atomic_write`)."""
+    import gzip
+    import io
+
+    def write(fh) -> None:
+        with gzip.GzipFile(fileobj=fh, mode="wb", mtime=0) as gz, \
+                io.TextIOWrapper(gz, encoding="utf-8", newline="") as text:
+            write_table_csv(text, table, FLOAT_FORMAT)
+
+    return atomic_write(path, write, binary=True)
+
+
 def write_block_table(blocks: dict, out: str | Path, meta: dict) -> dict:
     """Write the block table beside the field table ``out`` (gzip CSV, the table's number format,
     gzip header time 0: the same bytes for the same data) whole or not at all; returns its
     declaration for fields.json's ``coarse_graining.block_values``: ``file`` (name, beside
     the table), ``n_blocks``, ``block_frames``, ``fields``, ``rows``."""
-    import gzip
-    import io
-
-    path = block_file(out)
-
-    def write(fh) -> None:
-        with gzip.GzipFile(fileobj=fh, mode="wb", mtime=0) as gz, \
-                io.TextIOWrapper(gz, encoding="utf-8", newline="") as text:
-            write_table_csv(text, blocks, FLOAT_FORMAT)
-
-    atomic_write(path, write, binary=True)
+    path = write_gzip_table(block_file(out), blocks)
     names = [c for c in blocks if c not in ("block",)][1:]
     cg = meta.get("coarse_graining", {})
     return {"file": path.name, "n_blocks": int(cg.get("blocks", 0)),

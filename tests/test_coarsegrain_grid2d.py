@@ -180,6 +180,13 @@ def test_grid_errors_are_the_scatter_of_the_block_fields():
                            atol=1e-15), name
         # 10 bins over LX = 10 with w = 1: the x-mean's error is well below a bin's
         assert np.median(err / out[f"{name}_err"].mean(axis=0)) < 0.7, name
+    # with_blocks: the same fields and, of the profiles' BLOCK_FIELDS, phi (no contacts: no p)
+    # in every block, those of the block's own frames
+    again, blocks = acc.fields(with_blocks=True)
+    assert set(again) == set(out) and list(blocks) == ["phi"]
+    assert blocks["phi"].shape == (nb, 10, 15)
+    np.testing.assert_allclose(blocks["phi"], np.stack([p["phi"] for p in per_block]),
+                               rtol=1e-12)
 
 
 def test_grid_errors_match_the_frame_scatter_of_independent_frames():
@@ -276,3 +283,132 @@ def test_grid_refuses_bad_contacts_like_the_profile():
         with pytest.raises(DumpError, match=f"synthetic: frame step 7: .*{what}"):
             acc.add(atoms, contacts_frame(np.array(id1), np.array(id2), d, f, 7))
         assert acc.frames == 0
+
+
+def _load_json(path):
+    import json
+
+    return json.loads(path.read_text())
+
+
+def test_grid_block_values_on_a_real_run(tiny_plane_shear_run, tmp_path):
+    """``grid`` writes each time block's fields beside the grid (``<stem>_blocks.npz``: arrays
+    block_<field> (blocks, bins_x, bins_y); ``<stem>_blocks.csv.gz``: long format, block-major,
+    x-major), declared in the JSON's ``block_values``, on a real DEM run: the blocks' scatter
+    sd / sqrt(blocks) is the grid's <field>_err, the blocks' mean of phi (a block-linear field:
+    each block's phi is its frames' mean sum) is the grid's phi where the blocks hold every
+    frame of the window, and the grid file is the one written without blocks."""
+    from coarsegrain.grid2d import grid_fields_widths, write_grid
+    from coarsegrain.pipeline import BLOCK_FIELDS
+    from continuum.case import load_case
+
+    bins = ["--bins-x", "6", "--bins-y", "8"]
+    npz = tmp_path / "g" / "f.npz"
+    assert main(["grid", str(tiny_plane_shear_run), *bins, "--out", str(npz), "--quiet"]) == 0
+    meta = _load_json(npz.with_suffix(".json"))
+    declared = meta["block_values"]
+    nb = meta["blocks"]
+    assert declared["file"] == "f_blocks.npz" and declared["n_blocks"] == nb >= 5
+    assert declared["block_frames"] == meta["block_frames"]
+    # the fixture's window (14 frames) is 7 whole blocks of 2: no trailing partial block
+    assert nb * meta["block_frames"] == meta["frames"]
+    with np.load(npz) as z:
+        grid = {k: z[k] for k in z.files}
+    assert declared["fields"] == [c for c in BLOCK_FIELDS if c in grid] == ["p", "phi"]
+    with np.load(tmp_path / "g" / declared["file"]) as z:
+        assert sorted(z.files) == ["block_p", "block_phi", "x", "y"]
+        assert np.array_equal(z["x"], grid["x"]) and np.array_equal(z["y"], grid["y"])
+        blocks = {k: z[f"block_{k}"] for k in declared["fields"]}
+    for name, values in blocks.items():
+        assert values.shape == (nb, 6, 8), name
+        se = values.std(axis=0, ddof=1) / np.sqrt(nb)
+        np.testing.assert_allclose(se, grid[f"{name}_err"], rtol=1e-12, err_msg=name)
+        assert (grid[f"{name}_err"] > 1e-3 * np.abs(grid[name]).max()).all(), name  # real noise
+    np.testing.assert_allclose(blocks["phi"].mean(axis=0), grid["phi"], rtol=1e-12)
+    # p holds the kinetic stress K - j j / rho, not linear in the sums: close, not equal
+    assert 0 < np.abs(blocks["p"].mean(axis=0) - grid["p"]).max() < grid["p_err"].max()
+
+    # the CSV: long format, the grid's number format; the same values as the npz
+    csv = tmp_path / "g" / "f.csv"
+    assert main(["grid", str(tiny_plane_shear_run), *bins, "--out", str(csv), "--quiet"]) == 0
+    meta_csv = _load_json(csv.with_suffix(".json"))
+    assert meta_csv["block_values"]["file"] == "f_blocks.csv.gz"
+    assert meta_csv["block_values"]["n_blocks"] == nb
+    back = pd.read_csv(tmp_path / "g" / "f_blocks.csv.gz")
+    table = pd.read_csv(csv)
+    assert list(back.columns) == ["block", "x", "y", "p", "phi"] and len(back) == nb * 48
+    assert np.array_equal(back["block"].to_numpy(), np.repeat(np.arange(nb), 48))
+    for b in (0, nb - 1):  # every block's rows in the grid's (x-major) order
+        rows = back[back["block"] == b]
+        assert np.array_equal(rows[["x", "y"]].to_numpy(), table[["x", "y"]].to_numpy())
+    for name in ("p", "phi"):
+        per_block = back[name].to_numpy().reshape(nb, 48)
+        np.testing.assert_allclose(per_block, blocks[name].reshape(nb, 48), rtol=1e-9)
+        se = per_block.std(axis=0, ddof=1) / np.sqrt(nb)
+        np.testing.assert_allclose(se, table[f"{name}_err"].to_numpy(), rtol=1e-7,
+                                   err_msg=name)
+
+    # without blocks: the same grid (CSV byte for byte; npz array for array: its zip entries
+    # carry the time they were written) and no block_values
+    case = load_case(tiny_plane_shear_run / "case.yaml")
+    with pytest.warns(UserWarning):
+        [(xc, yc, fields, plain_meta, _)] = grid_fields_widths([tiny_plane_shear_run], case,
+                                                              bins_x=6, bins_y=8)
+    axes = tuple(plain_meta["axes"])
+    plain = tmp_path / "plain"
+    write_grid(plain / "f.csv", xc, yc, fields, plain_meta, axes)
+    write_grid(plain / "f.npz", xc, yc, fields, plain_meta, axes)
+    assert (plain / "f.csv").read_bytes() == csv.read_bytes()
+    with np.load(plain / "f.npz") as z:
+        assert z.files == list(grid)
+        for k in z.files:
+            assert z[k].dtype == grid[k].dtype and np.array_equal(z[k], grid[k], equal_nan=True)
+    assert sorted(p.name for p in plain.iterdir()) == ["f.csv", "f.json", "f.npz"]
+    assert "block_values" not in _load_json(plain / "f.json")
+
+
+def test_grid_blocks_for_every_width_and_whole_or_not_at_all(tmp_path, monkeypatch, capsys):
+    """A width scan writes every width's block values (each its own width's errors); a block
+    file that fails half-way leaves neither it, nor the grid, nor its JSON."""
+    import json
+
+    import coarsegrain.pipeline as pipeline
+
+    run = synthetic_run(tmp_path, steps=tuple(range(100, 2100, 100)), jitter=0.3)
+    manifest = _load_json(run / "manifest.json")
+    manifest["measured_phase"]["end_step"] = 2000
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "g" / "grid.csv"
+    assert main(["grid", str(run), "--bins-x", "4", "--bins-y", "10", "--widths", "0.6", "1.2",
+                 "--out", str(out), "--quiet"]) == 0
+    errs, checked = [], {}
+    for w in ("0.6", "1.2"):
+        meta = _load_json(tmp_path / "g" / f"grid_w{w}.json")
+        declared, nb = meta["block_values"], meta["blocks"]
+        assert declared["file"] == f"grid_w{w}_blocks.csv.gz" and declared["n_blocks"] == nb >= 5
+        back = pd.read_csv(tmp_path / "g" / declared["file"])
+        table = pd.read_csv(tmp_path / "g" / f"grid_w{w}.csv")
+        assert back["block"].max() == nb - 1 and len(back) == nb * 40
+        for name in declared["fields"]:
+            se = back[name].to_numpy().reshape(nb, 40).std(axis=0, ddof=1) / np.sqrt(nb)
+            err = table[f"{name}_err"].to_numpy()
+            # (the grains do not move, only their vx jitter: phi's block values differ by
+            # round-off; p's by the kinetic stress)
+            ok = err > 1e-9 * np.abs(table[name]).max()
+            np.testing.assert_allclose(se[ok], err[ok], rtol=1e-7, err_msg=f"{w} {name}")
+            checked[w, name] = ok.sum()
+        errs.append(table["p_err"].to_numpy())
+    assert checked["0.6", "p"] >= 20 and checked["1.2", "p"] >= 20
+    assert np.nanmax(np.abs(errs[0] - errs[1])) > 1e-3 * np.nanmax(errs[0])  # widths differ
+
+    def half_then_fail(fh, table, fmt):
+        fh.write("block,x,y\n0,")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pipeline, "write_table_csv", half_then_fail)
+    broken = tmp_path / "broken" / "grid.csv"
+    capsys.readouterr()
+    assert main(["grid", str(run), "--bins-x", "4", "--bins-y", "10", "--out", str(broken),
+                 "--quiet"]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "coarsegrain: error: disk full"
+    assert list(broken.parent.iterdir()) == []  # no block file, grid, JSON or .partial
