@@ -17,7 +17,8 @@ Errors: the frames' kernel sums are kept in time blocks (:class:`.averaging.Bloc
 memory); the block length is 3 tau_int of the frames' grid totals (momentum, kinetic and contact
 stress sums; :class:`.streams.FrameSeries`), every field is derived from each block's mean sums
 as from the window's, and ``<field>_err`` is the standard error over the blocks, as for the 1D
-profiles.
+profiles. The blocks' values of the profiles' block fields (:data:`.pipeline.BLOCK_FIELDS`: here
+p and phi) go beside the grid (:func:`write_grid_blocks`).
 
 A frame's points and weights do not depend on the kernel (:func:`grid_deposits`), so a width scan
 (:func:`grid_fields_widths`, ``grid --widths``) reads and prepares each frame once and sums it with
