@@ -17,8 +17,7 @@ Errors: the frames' kernel sums are kept in time blocks (:class:`.averaging.Bloc
 memory); the block length is 3 tau_int of the frames' grid totals (momentum, kinetic and contact
 stress sums; :class:`.streams.FrameSeries`), every field is derived from each block's mean sums
 as from the window's, and ``<field>_err`` is the standard error over the blocks, as for the 1D
-profiles. The blocks' values of the profiles' block fields (:data:`.pipeline.BLOCK_FIELDS`: here
-p and phi) go beside the grid (:func:`write_grid_blocks`).
+profiles. Every field's value in every block goes beside the grid (:func:`write_grid_blocks`).
 
 A frame's points and weights do not depend on the kernel (:func:`grid_deposits`), so a width scan
 (:func:`grid_fields_widths`, ``grid --widths``) reads and prepares each frame once and sums it with
@@ -209,10 +208,8 @@ class GridAccumulator:
         also sets ``x_averages``: per field its mean over x (bins_y,) and the standard error of
         that mean over the blocks (the x-averaged profile's own error, smaller than a bin's).
         ``with_blocks``: (fields, per-block fields), the latter {name: (blocks, bins_x, bins_y)}
-        for the :data:`.pipeline.BLOCK_FIELDS` the grid has (each block's fields derived from
-        its own mean sums: the values whose scatter gives ``<field>_err``)."""
-        from .pipeline import BLOCK_FIELDS
-
+        for every field of the grid (each block's fields derived from its own mean sums: the
+        values whose scatter gives ``<field>_err``)."""
         if not self.frames:
             raise DumpError("no frames in the averaging window")
         length, tau, enough = self.series.block_length(self.frames)
@@ -224,10 +221,11 @@ class GridAccumulator:
         out = self._derive(self.sums.mean())
         per_block = [self._derive(b) for b in blocks]
         self.x_averages = {}  # name -> (x-mean (bins_y,), its standard error over the blocks)
-        stacked_all = {}  # the BLOCK_FIELDS' block values (blocks, bins_x, bins_y)
-        for name in list(out):
+        stacked_all = {}  # every field's block values (blocks, bins_x, bins_y)
+        names = list(out)
+        for name in names:
             stacked = np.stack([b[name] for b in per_block]) if per_block else None
-            if stacked is not None and name in BLOCK_FIELDS:
+            if stacked is not None:
                 stacked_all[name] = stacked
             out[f"{name}_err"] = (standard_error(stacked) if per_block
                                   else np.full_like(out[name], np.nan))
@@ -242,7 +240,7 @@ class GridAccumulator:
         if not with_blocks:
             return out
         empty = np.empty((0, len(self.xc), len(self.yc)))
-        return out, {name: stacked_all.get(name, empty) for name in BLOCK_FIELDS if name in out}
+        return out, {name: stacked_all.get(name, empty) for name in names}
 
     def _derive(self, mean: np.ndarray) -> dict[str, np.ndarray]:
         """Fields of mean kernel sums (bins_x, bins_y, channels): :func:`.fields.from_grid_sums`."""

@@ -180,13 +180,15 @@ def test_grid_errors_are_the_scatter_of_the_block_fields():
                            atol=1e-15), name
         # 10 bins over LX = 10 with w = 1: the x-mean's error is well below a bin's
         assert np.median(err / out[f"{name}_err"].mean(axis=0)) < 0.7, name
-    # with_blocks: the same fields and, of the profiles' BLOCK_FIELDS, phi (no contacts: no p)
-    # in every block, those of the block's own frames
+    # with_blocks: the same fields and every field in every block, those of the block's own
+    # frames
     again, blocks = acc.fields(with_blocks=True)
-    assert set(again) == set(out) and list(blocks) == ["phi"]
-    assert blocks["phi"].shape == (nb, 10, 15)
-    np.testing.assert_allclose(blocks["phi"], np.stack([p["phi"] for p in per_block]),
-                               rtol=1e-12)
+    assert set(again) == set(out)
+    assert list(blocks) == [k for k in out if not k.endswith("_err")] and "phi" in blocks
+    for name, values in blocks.items():
+        assert values.shape == (nb, 10, 15), name
+        np.testing.assert_allclose(values, np.stack([p[name] for p in per_block]),
+                                   rtol=1e-12, err_msg=name)
 
 
 def test_grid_errors_match_the_frame_scatter_of_independent_frames():
@@ -299,7 +301,6 @@ def test_grid_block_values_on_a_real_run(tiny_plane_shear_run, tmp_path):
     each block's phi is its frames' mean sum) is the grid's phi where the blocks hold every
     frame of the window, and the grid file is the one written without blocks."""
     from coarsegrain.grid2d import grid_fields_widths, write_grid
-    from coarsegrain.pipeline import BLOCK_FIELDS
     from continuum.case import load_case
 
     bins = ["--bins-x", "6", "--bins-y", "8"]
@@ -314,9 +315,10 @@ def test_grid_block_values_on_a_real_run(tiny_plane_shear_run, tmp_path):
     assert nb * meta["block_frames"] == meta["frames"]
     with np.load(npz) as z:
         grid = {k: z[k] for k in z.files}
-    assert declared["fields"] == [c for c in BLOCK_FIELDS if c in grid] == ["p", "phi"]
+    fields = [k for k in grid if k not in ("x", "y") and not k.endswith("_err")]
+    assert declared["fields"] == fields and {"p", "phi", "vx"} <= set(fields)
     with np.load(tmp_path / "g" / declared["file"]) as z:
-        assert sorted(z.files) == ["block_p", "block_phi", "x", "y"]
+        assert sorted(z.files) == sorted([f"block_{k}" for k in fields] + ["x", "y"])
         assert np.array_equal(z["x"], grid["x"]) and np.array_equal(z["y"], grid["y"])
         blocks = {k: z[f"block_{k}"] for k in declared["fields"]}
     for name, values in blocks.items():
@@ -336,12 +338,12 @@ def test_grid_block_values_on_a_real_run(tiny_plane_shear_run, tmp_path):
     assert meta_csv["block_values"]["n_blocks"] == nb
     back = pd.read_csv(tmp_path / "g" / "f_blocks.csv.gz")
     table = pd.read_csv(csv)
-    assert list(back.columns) == ["block", "x", "y", "p", "phi"] and len(back) == nb * 48
+    assert list(back.columns) == ["block", "x", "y", *fields] and len(back) == nb * 48
     assert np.array_equal(back["block"].to_numpy(), np.repeat(np.arange(nb), 48))
     for b in (0, nb - 1):  # every block's rows in the grid's (x-major) order
         rows = back[back["block"] == b]
         assert np.array_equal(rows[["x", "y"]].to_numpy(), table[["x", "y"]].to_numpy())
-    for name in ("p", "phi"):
+    for name in fields:
         per_block = back[name].to_numpy().reshape(nb, 48)
         np.testing.assert_allclose(per_block, blocks[name].reshape(nb, 48), rtol=1e-9)
         se = per_block.std(axis=0, ddof=1) / np.sqrt(nb)
