@@ -1,6 +1,7 @@
 """Kernel-width bias on A (docs/calibration.md): noise-free synthetic tables of an annular and a
 shear-gravity case (mu_s 0.31, b 0.9, A 0.55) smoothed with w = 0.5, 1, 2 d; A by both methods
-with the local law at its true values, and the time of a 10-case joint inverse fit.
+(the direct one before and after its kernel-bias correction) with the local law at its true
+values, and the time of a 10-case joint inverse fit.
 
     python benchmarks/calibration_kernel_bias.py
 """
@@ -22,15 +23,15 @@ from continuum.xi_inverse import fit_inverse  # noqa: E402
 PARAMS = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
 
 with tempfile.TemporaryDirectory() as folder:
-    print("w/d   direct A  (bias)    inverse A (bias)")
+    print("w/d   direct A uncorrected (bias)   corrected (bias)   inverse A (bias)")
     for width in (0.5, 1.0, 2.0):
         profiles = [read_field_profile(p) for p in tables(Path(folder) / str(width), None,
                                                           cases=(ANNULAR, GRAVITY), width=width)]
         direct, _ = extract(profiles, "linear", PARAMS)
         inverse = fit_inverse(profiles, "linear", PARAMS)
-        a_d, a_i = direct["A"]["value"], inverse["value"]
-        print(f"{width:<5} {a_d:.4f} ({a_d / TRUE['A'] - 1:+.3f})   {a_i:.4f} "
-              f"({a_i / TRUE['A'] - 1:+.3f})")
+        a_u, a_d, a_i = direct["A"]["value_uncorrected"], direct["A"]["value"], inverse["value"]
+        print(f"{width:<5} {a_u:.4f} ({a_u / TRUE['A'] - 1:+.3f})               "
+              f"{a_d:.4f} ({a_d / TRUE['A'] - 1:+.4f})    {a_i:.4f} ({a_i / TRUE['A'] - 1:+.3f})")
     cases = []
     for k in range(5):
         cases.append({**ANNULAR, "name": f"annular{k}",

@@ -106,6 +106,10 @@ def add_solve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --dem-fields: drive by the measured wall speed (wall), the "
                         "measured wall shear stress (stress) or the near-wall DEM velocities "
                         "(near_wall)")
+    parser.add_argument("--static-ok", action="store_true",
+                        help="where the model has no flowing steady state (a stress or gravity "
+                        "load below mu_s everywhere) write the static profile (v = 0) with "
+                        "solver.static true instead of refusing")
 
 
 def _read_json(path: str | Path, what: str) -> dict:
@@ -265,7 +269,7 @@ def run_solve(args: argparse.Namespace) -> int:
         case = apply_calibration(case, calibration, args.calibration)
     from continuum.steady import solve  # (numpy; scipy.linalg at the first nonlocal solve)
 
-    profile = solve(case, model=args.model, nodes=args.nodes)
+    profile = solve(case, model=args.model, nodes=args.nodes, static_ok=args.static_ok)
     if args.calibration:
         profile.meta["model"]["calibration"] = str(args.calibration)
     if args.dem_fields:
@@ -281,7 +285,9 @@ def run_solve(args: argparse.Namespace) -> int:
     profile.write(args.out)
     solver = profile.solver
     print(f"{case['name']}: {args.model}, {solver['nodes']} nodes, {solver['control']} control, "
-          f"wall mu = {solver['wall_mu']:.6g} -> {args.out}")
+          f"wall mu = {solver['wall_mu']:.6g}"
+          + (" (static: the model predicts no flow)" if solver.get("static") else "")
+          + f" -> {args.out}")
     return 0
 
 
@@ -325,6 +331,9 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                         "case's drive and fixed-wall slip fitted with A: wall slip not read as "
                         "nonlocality), or as solve --drive: the measured wall speed, wall shear "
                         "stress or near-wall DEM velocities")
+    parser.add_argument("--no-xi-kernel-correction", action="store_true",
+                        help="direct: report A and nu without the correction of the kernel's "
+                        "bias (measured on the model's own noise-free tables)")
     parser.add_argument("--no-kinematic-g", action="store_true",
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")

@@ -23,6 +23,7 @@ BULK_WALL_MARGIN = 5.0  # calibrate(wall_margin), --wall-margin: the local law's
 XI_WINDOW = 3.0  # DirectOptions.window, --xi-window: half-width of a local fit (kernel widths)
 XI_WALL_MARGIN = 2.0  # DirectOptions/InverseOptions.wall_margin, --xi-wall-margin (kernel widths)
 XI_SIGNIFICANCE = 2.0  # DirectOptions.z, --xi-significance (standard errors)
+XI_KERNEL_CORRECTION = True  # DirectOptions.kernel_correction, --no-xi-kernel-correction
 A_BOUNDS = (0.02, 3.0)  # InverseOptions.A_bounds, --A-bounds: the inverse fit's search interval
 RATE_FLOOR = 1.0  # InverseOptions.rate_floor, --rate-floor (median shear-rate errors)
 INVERSE_DRIVE = "fitted"  # InverseOptions.drive, --inverse-drive (one of __main__.INVERSE_DRIVES)

@@ -206,8 +206,14 @@ def _plasticity(geometry, material, x) -> tuple[_State, dict]:
 
 # --- the public entry point --------------------------------------------------------------------
 
-def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES) -> Profile:
-    """Steady profile of ``case`` under ``model`` (nonlocal | local | plasticity)."""
+def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES,
+          static_ok: bool = False) -> Profile:
+    """Steady profile of ``case`` under ``model`` (nonlocal | local | plasticity).
+
+    A stress- or gravity-loaded case that keeps mu <= mu_s everywhere (and imposes no boundary
+    fluidity) has no flowing steady state: CaseError, or with ``static_ok`` the static profile
+    (v = 0, g = gamma_dot = 0: the model's prediction that the material is at rest), its
+    ``solver.static`` true and ``solver.note`` saying why."""
     if model not in MODELS:
         raise CaseError(f"model = {model!r}: must be one of {', '.join(MODELS)}")
     if isinstance(nodes, bool) or not isinstance(nodes, int | np.integer) or nodes < 3:
@@ -235,15 +241,18 @@ def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES) -> Pr
         balance_walls(geometry, material, model, x)
         check_below_mu_2(geometry, material, x, wall_mu)
         state = _state(geometry, material, model, x, wall_mu)
-        if not np.any(state.shear_rate > 0):
-            raise CaseError(
-                f"case '{case['name']}': {geometry.drive_description()} keeps mu <= "
-                f"material.mu_s = {material.mu_s} everywhere (max mu = "
-                f"{state.stress.mu.max():.6g}) and no boundary fluidity is imposed: "
-                f"the {model} model has no steady flow (static)"
-            )
+        static = not np.any(state.shear_rate > 0)
+        why = (f"case '{case['name']}': {geometry.drive_description()} keeps mu <= "
+               f"material.mu_s = {material.mu_s} everywhere (max mu = "
+               f"{state.stress.mu.max():.6g}) and no boundary fluidity is imposed: "
+               f"the {model} model has no steady flow (static)")
+        if static and not static_ok:
+            raise CaseError(why)
         solver.update(control="stress" if geometry.wall_driven else "gravity",
                       **geometry.wall_report(wall_mu))
+        if static:
+            state.v = np.zeros_like(x)
+            solver.update(static=True, note=why)
     if model == "nonlocal":
         solver["method"] = ("|mu - mu_s| (g - g_loc) = A^2 d^2 shape(mu) lap(g); second-order "
                             "conservative finite differences, tridiagonal banded LU; "

@@ -37,8 +37,9 @@ deviations from the blocks' mean (dg_b, dmu_b, dp_b) give dr_b, and
 
 which also holds the correlation between g, mu and p (g = gamma_dot / mu: strongly correlated
 with mu) that the kernel model leaves out. The masks (significance of g - g_loc and lap g) and
-xi_err keep the kernel model; ``noise_covariance`` per case says which meat each table got and
-``error_statistical_kernel`` is A's error with the kernel model for every table.
+xi_err use the same blocks' variances per bin (:func:`point_variances`); ``noise_covariance``
+per case says which covariance each table got and ``error_statistical_kernel`` is A's error with
+the kernel model for every table.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from continuum.field_profiles import FieldProfile
-from continuum.options import XI_SIGNIFICANCE, XI_WALL_MARGIN, XI_WINDOW
+from continuum.options import XI_KERNEL_CORRECTION, XI_SIGNIFICANCE, XI_WALL_MARGIN, XI_WINDOW
 from continuum.rheology import JopLaw, LinearLaw
 
 
@@ -68,6 +69,7 @@ class DirectOptions:
     z_lap: float = 2.0  # significance of lap g
     min_points: int = 5  # bins in a local fit (>= 4 for a quadratic with one spare)
     kernel_shift: float = math.inf  # mask points whose estimated kernel bias of xi^2 exceeds it
+    kernel_correction: bool = XI_KERNEL_CORRECTION  # correct A and nu for the kernel's bias
 
 
 def make_law(law: str, params: dict):
@@ -221,15 +223,36 @@ def point_set(t: TableExtraction, law: str, params: dict) -> PointSet:
                     mu - params["mu_s"], shape, dshape)
 
 
-def masks(t: TableExtraction, ps: PointSet, law: str, params: dict,
-          opts: DirectOptions) -> tuple[np.ndarray, dict]:
-    """Reasons per bin ("ok" where used) and the standard errors of M, D and xi."""
-    prof = t.profile
-    reason = t.base_reason.copy()
+def point_variances(t: TableExtraction, ps: PointSet, noise: str = "auto"):
+    """Per bin var(M), var(lap g) and cov(M, lap g), M = ghat - g_loc(mu, p).
+
+    ``auto`` with time blocks (``t.block_dev``): the blocks' empirical variances of the mean,
+    sum_b dM_b^2 / (nb (nb - 1)) with dM_b = G0 dg_b - g_loc,mu dmu_b - g_loc,p dp_b and
+    dL_b = Glap dg_b (the linearised block jackknife of the module docstring: it holds the
+    bins' real correlation and that between g, mu and p); else (``kernel``, or no blocks) the
+    kernel model's covariances, g, mu and p independent."""
+    if noise == "auto" and t.block_dev is not None:
+        dg, dmu, dp = t.block_dev
+        nb = dg.shape[0]
+        dL = dg @ t.Glap.T  # (nb, n)
+        dM = dg @ t.G0.T - ps.dgl_dmu * dmu - ps.dgl_dp * dp
+        norm = nb * (nb - 1)
+        return (np.sum(dM**2, axis=0) / norm, np.sum(dL**2, axis=0) / norm,
+                np.sum(dM * dL, axis=0) / norm)
     var_M = np.einsum("ij,jk,ik->i", t.G0, t.cov_g, t.G0) + ps.dgl_dmu**2 * np.diag(
         t.cov_mu) + ps.dgl_dp**2 * np.diag(t.cov_p)
     var_L = np.einsum("ij,jk,ik->i", t.Glap, t.cov_g, t.Glap)
     cov_ML = np.einsum("ij,jk,ik->i", t.G0, t.cov_g, t.Glap)
+    return var_M, var_L, cov_ML
+
+
+def masks(t: TableExtraction, ps: PointSet, law: str, params: dict,
+          opts: DirectOptions) -> tuple[np.ndarray, dict]:
+    """Reasons per bin ("ok" where used) and the standard errors of M, D and xi (from the
+    table's time blocks where it has them, else the kernel model: :func:`point_variances`)."""
+    prof = t.profile
+    reason = t.base_reason.copy()
+    var_M, var_L, cov_ML = point_variances(t, ps)
     sig_M, sig_L = np.sqrt(np.maximum(var_M, 0)), np.sqrt(np.maximum(var_L, 0))
     open_ = reason == ""
     mu_err = prof.errors["mu"]
@@ -345,6 +368,79 @@ def _start_A2(sets, used) -> float:
     return max(num / den, 1e-6) if den > 0 else 0.25
 
 
+def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
+                  nodes: int = 2001) -> FieldProfile:
+    """The table ``profile`` as the nonlocal model at (``params``, ``A``) would fill it without
+    noise: its case solved under its own measured loading (field_profiles.solver_case, drive
+    near_wall where the table has the near-wall velocities: the flowing layer's speed, else the
+    wall's), tau, p and the shear rate smoothed with the table's kernel width at its bins
+    (calibration_synthetic.gaussian_smooth, as the inverse fit smooths), mu = tau/p,
+    g = gamma_dot/mu; the table's errors (the fit's weights) and masks kept, no time blocks.
+    Raises continuum.case.CaseError where the model does not flow (a plug)."""
+    import copy
+
+    from continuum.calibration_synthetic import gaussian_smooth
+    from continuum.field_profiles import solver_case
+    from continuum.steady import solve
+
+    keys = ("mu_s", "b") if law == "linear" else ("mu_s", "mu_2", "I_0")
+    material = {k: float(params[k]) for k in keys} | {"A": float(A)}
+    case = solver_case(profile, material, "near_wall").case
+    solution = solve(case, "nonlocal", nodes).table
+    x = solution[profile.coordinate].to_numpy()
+    smooth = {name: gaussian_smooth(x, solution[name].to_numpy(), profile.x, profile.width)
+              for name in ("tau", "p", "gamma_dot")}
+    model = copy.copy(profile)
+    model.values = dict(profile.values)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = smooth["tau"] / smooth["p"]
+        model.values.update(mu=mu, p=smooth["p"], g=smooth["gamma_dot"] / mu)
+    model.blocks = None
+    return model
+
+
+def kernel_bias(profiles, used, law: str, params: dict, A: float, nu_theta,
+                opts: DirectOptions) -> dict:
+    """The kernel's bias of the direct A and nu at (``params``, ``A``), measured on the model.
+
+    The kernel averages g over ~w around each bin while xi varies there (1/xi^2 ~ |mu - mu_s|,
+    weighted by g, which grows over xi), so the extraction reads a xi shifted by ~w^2/xi: A is
+    biased high as w^2 (docs/calibration.md, kernel-width bias). That bias is a property of the
+    smoothing, not of the noise, so it is measured by running the same extraction (the same used
+    points, the same weights) on noise-free tables that the nonlocal model at the extracted A
+    fills (:func:`model_profile`): A_model there against the model's A, nu_model against its
+    1/2. :func:`extract` corrects A multiplicatively (the bias is relative), iterating to the A
+    whose model tables the extraction reads as the measured A, and nu additively
+    (nu - (nu_model - 1/2) at that A). It assumes that the model's profiles have the DEM's
+    shape near the used points (their creep decay); on tables the model made it removes the
+    bias (tests/test_calibration_nonlocal.py). Tables the model cannot solve (a plug) are left
+    out of it."""
+    from continuum.case import CaseError
+
+    kept, kept_used, notes = [], [], {}
+    for prof, u in zip(profiles, used, strict=True):
+        if not u.any():
+            continue
+        try:
+            kept.append(prepare_table(model_profile(prof, law, params, A), opts))
+        except CaseError as exc:
+            notes[prof.name] = f"left out: {exc}"
+            continue
+        kept_used.append(u)
+    if not kept:
+        return {"applied": False, "notes": notes | {"all": "no table the model solves"}}
+    sets = [point_set(t, law, params) for t in kept]
+    a2_model = float(_fit(kept, sets, kept_used, False, np.array([A**2]))[0][0])
+    nu_model = float(_fit(kept, sets, kept_used, True, np.asarray(nu_theta, float))[0][1])
+    A_model = math.sqrt(max(a2_model, 0.0))
+    return {"applied": A_model > 0, "A_model": A_model, "relative_bias_A": A_model / A - 1.0,
+            "nu_model": nu_model, "bias_nu": nu_model - 0.5,
+            "n_tables": len(kept), "notes": notes,
+            "method": "the extraction's own fit (same points and weights) on noise-free "
+                      "tables of the nonlocal model, smoothed with each table's kernel width: "
+                      "A such that A_model(A) = the measured A; nu - (nu_model - 1/2)"}
+
+
 def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             opts: DirectOptions = DirectOptions()) -> tuple[dict, pd.DataFrame]:
     """A, nu and the per-point table (``xi.csv``) from the field tables ``profiles``.
@@ -419,16 +515,37 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         nu_law_var = float(grad_nu @ cov @ grad_nu)
     nu_stat = math.sqrt(max(cov_nu[1, 1], 0.0))
     nu_err = math.sqrt(nu_stat**2 + nu_law_var)
+    A_raw, nu_raw = A, float(theta[1])
+    bias = {"applied": False, "notes": {"all": "not asked"}}
+    if opts.kernel_correction:
+        # the A whose model tables the extraction reads as A_raw (fixed point: A <- A A_raw /
+        # A_model(A); the first step is the first-order correction)
+        for step in range(1, 6):
+            bias = kernel_bias(profiles, used, law, params, A, theta, opts)
+            bias["iterations"] = step
+            if not bias["applied"]:
+                A = A_raw
+                break
+            A_next = A * A_raw / bias["A_model"]
+            converged = abs(A_next / A - 1.0) < 1e-3
+            A = A_next
+            if converged:
+                break
+    scale = A / A_raw  # A's errors scale with it (the bias is relative)
+    if bias["applied"]:
+        theta = np.array([theta[0], nu_raw - bias["bias_nu"]])
     xi_used = xi_table.loc[xi_table["used"] == 1]
     widths = np.concatenate([np.full(u.sum(), t.profile.width) for t, u in zip(tables, used,
                                                                                 strict=True)])
     xi_over_w = float(np.median(xi_used["xi"].to_numpy() / widths))
     result = {
         "value": A,
-        "error": math.sqrt(var_A + law_var),
-        "error_statistical": math.sqrt(var_A),
-        "error_from_local_law": math.sqrt(law_var),
-        "error_statistical_kernel": math.sqrt(var_A_kernel),
+        "error": scale * math.sqrt(var_A + law_var),
+        "error_statistical": scale * math.sqrt(var_A),
+        "error_from_local_law": scale * math.sqrt(law_var),
+        "error_statistical_kernel": scale * math.sqrt(var_A_kernel),
+        "value_uncorrected": A_raw,
+        "kernel_bias": bias,
         "noise_covariance": {t.profile.name: ("blocks" if t.block_dev is not None else "kernel")
                              for t in tables},
         "n_points": n_used,
@@ -448,8 +565,11 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     if xi_over_w < 2.0:
         result["kernel_bias_flag"] = (
             f"median xi / w = {xi_over_w:.2g} < 2: the kernel smooths xi's variation; the "
-            "direct A is biased high (docs/calibration.md, kernel-width bias)")
-    nu = {"value": float(theta[1]), "error": nu_err, "error_statistical": nu_stat,
+            "direct A is biased high (docs/calibration.md, kernel-width bias)"
+            + (f"; corrected by the model's own bias ({bias['relative_bias_A']:+.1%}), which "
+               "assumes the model's profile shapes" if bias["applied"] else ""))
+    nu = {"value": float(theta[1]), "value_uncorrected": nu_raw, "error": nu_err,
+          "error_statistical": nu_stat,
           "error_from_local_law": math.sqrt(nu_law_var),
           "interval_2sigma": [float(theta[1] - 2 * nu_err), float(theta[1] + 2 * nu_err)],
           "prefactor_C": math.sqrt(max(theta[0], 0.0)),

@@ -90,15 +90,18 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
 
     Binomial numbers for X inside of 40: an exact 95 % interval gives X >= 33 with probability
     0.9993 (X >= 35: 0.986); an interval that covers 85 % passes X >= 33 with 0.76, one that
-    covers 80 % with 0.44. Required: X >= 33 for the inverse fit, X >= 30 for the direct
-    extraction (its kernel bias, +2.5 % at w = 0.5 d, is about one of its standard errors:
-    P(X >= 30) = 0.81 at the 83 % that a 1-sigma bias gives, 0.27 at 70 %).
+    covers 80 % with 0.44. Required: X >= 33 for both. The direct A is corrected for its kernel
+    bias (+2.5 % at w = 0.5 d, about one of its standard errors; xi_direct.kernel_bias): its
+    mean over the seeds must be closer to the truth than the uncorrected one's.
     Measured on these seeds (100 .. 139): inverse 34/40 (the n_eff/n curvature interval it
     replaces: also 34/40; over 142 seeds 91.5 %, the sandwich errors 3 % larger, 92 %), direct
-    33/40 (48/60 over 60 seeds). What is left of the inverse fit's under-coverage (its spread is
-    1.1 times its error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
+    36/40 corrected, 33/40 uncorrected (over 160 seeds 139 and 127: 87 % and 79 %; mean A
+    0.5442 and 0.5586, true 0.55; what is left is a -1 % bias from noise and a spread 1.12 times
+    the error). What is left of the inverse fit's under-coverage (its spread is 1.1 times its
+    error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     inside = {"direct": 0, "inverse": 0}
+    corrected, uncorrected = [], []
     seeds = 40
     for seed in range(seeds):
         rng = np.random.default_rng(100 + seed)
@@ -108,8 +111,12 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
         inside["inverse"] += abs(fit["value"] - TRUE["A"]) < 2 * fit["error"]
         direct, _ = extract(profiles, "linear", params)
         inside["direct"] += abs(direct["A"]["value"] - TRUE["A"]) < 2 * direct["A"]["error"]
-    print("2-sigma coverage over", seeds, "seeds:", inside)
-    assert inside["inverse"] >= 33 and inside["direct"] >= 30, inside
+        corrected.append(direct["A"]["value"])
+        uncorrected.append(direct["A"]["value_uncorrected"])
+    print("2-sigma coverage over", seeds, "seeds:", inside, "mean direct A corrected",
+          np.mean(corrected), "uncorrected", np.mean(uncorrected))
+    assert inside["inverse"] >= 33 and inside["direct"] >= 33, inside
+    assert abs(np.mean(corrected) - TRUE["A"]) < abs(np.mean(uncorrected) - TRUE["A"])
 
 
 def test_inverse_error_is_the_sandwich_of_the_kernel_correlated_residuals(tmp_path):
@@ -198,7 +205,9 @@ def test_inverse_fit_solves_the_case_of_the_solve_stage(tmp_path):
 def test_kernel_width_bias(tmp_path):
     """Noise-free tables at w = 0.5, 1, 2 d: the inverse fit (which smooths the solver's
     profiles with the same kernel) stays within 1 %; the direct extraction is biased high,
-    growing with w (benchmarks/calibration_kernel_bias.py prints the table)."""
+    growing with w, and its correction (the bias the extraction shows on the model's own
+    noise-free tables, xi_direct.kernel_bias) takes A back within 0.2 % and nu to 1/2 within
+    0.005 (benchmarks/calibration_kernel_bias.py prints the table: 0.5500, 0.5500, 0.5502)."""
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     direct_bias = []
     for width in (0.5, 1.0, 2.0):
@@ -207,7 +216,11 @@ def test_kernel_width_bias(tmp_path):
         inverse = fit_inverse(profiles, "linear", params)
         assert inverse["value"] == pytest.approx(TRUE["A"], rel=0.01), width
         direct, _ = extract(profiles, "linear", params)
-        direct_bias.append(direct["A"]["value"] / TRUE["A"] - 1)
+        direct_bias.append(direct["A"]["value_uncorrected"] / TRUE["A"] - 1)
+        assert direct["A"]["value"] == pytest.approx(TRUE["A"], rel=2e-3), width
+        assert direct["nu"]["value"] == pytest.approx(0.5, abs=5e-3), width
+        assert direct["A"]["kernel_bias"]["relative_bias_A"] == pytest.approx(
+            direct_bias[-1], rel=0.05)
     print("direct bias at w = 0.5, 1, 2:", np.round(direct_bias, 3))
     assert 0 < direct_bias[0] < 0.05 < direct_bias[1] < direct_bias[2]
 
@@ -317,6 +330,55 @@ def test_cli_both_methods_and_bad_option(tmp_path):
     bad = subprocess.run(cmd + ["--nonlocal-cases", "nope"], capture_output=True, text=True,
                          check=False)
     assert bad.returncode == 2 and "--nonlocal-cases 'nope'" in bad.stderr
+
+
+def test_direct_masks_take_the_point_errors_from_the_blocks(tmp_path):
+    """The direct extraction's per-bin errors of g - g_loc and lap g (its masks, lap_g_err,
+    xi_err) from a table's time blocks match their spread over seeds; the kernel model, with
+    noise correlated over 1.5 d = 3 w, overstates lap g's error many times (smoother noise has
+    far less curvature), masking resolvable points as lap_g_not_significant.
+
+    Measured (seeds 400 .. 439, 20 blocks): median over the open bins of the spread over seeds /
+    the mean reported variance: g - g_loc 0.92 (blocks), 1.06 (kernel); lap g 1.06 (blocks),
+    0.062 (kernel). Each ratio's estimate from 40 seeds is good to about 1 / sqrt(20) = 22 % at
+    one bin, less in the median over bins: blocks within 0.75 .. 1.33, the kernel model's lap g
+    variance > 4 times the spread."""
+    from continuum.xi_direct import DirectOptions, point_set, point_variances, prepare_table
+
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    M, lap, blocks, kernel = [], [], [], []
+    for seed in range(40):
+        rng = np.random.default_rng(400 + seed)
+        path = write_synthetic(ANNULAR, tmp_path / str(seed), 0.5, rng, NOISE, blocks=20,
+                               noise_width=1.5)
+        table = prepare_table(read_field_profile(path), DirectOptions())
+        assert table.block_dev is not None
+        points = point_set(table, "linear", params)
+        M.append(points.M)
+        lap.append(table.lap)
+        blocks.append(point_variances(table, points))
+        kernel.append(point_variances(table, points, "kernel"))
+    open_ = table.base_reason == ""
+    assert open_.sum() > 30
+    for k, spread in enumerate((np.var(M, axis=0, ddof=1), np.var(lap, axis=0, ddof=1))):
+        block_ratio = np.median(spread[open_] / np.mean([b[k] for b in blocks], 0)[open_])
+        kernel_ratio = np.median(spread[open_] / np.mean([b[k] for b in kernel], 0)[open_])
+        print(f"{'M lap'.split()[k]}: spread / variance {block_ratio:.3f} (blocks), "
+              f"{kernel_ratio:.3f} (kernel)")
+        assert 0.75 < block_ratio < 1.33
+    assert kernel_ratio < 0.25  # lap g (the loop's last)
+    # the masks use the blocks: fewer resolvable points are refused for lap g's error
+    reason_blocks = masks_reasons(table, points, params)
+    table.block_dev = None
+    reason_kernel = masks_reasons(table, points, params)
+    assert (np.sum(reason_blocks == "lap_g_not_significant")
+            < np.sum(reason_kernel == "lap_g_not_significant"))
+
+
+def masks_reasons(table, points, params):
+    from continuum.xi_direct import DirectOptions, masks
+
+    return masks(table, points, "linear", params, DirectOptions())[0]
 
 
 def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_kernel(tmp_path):

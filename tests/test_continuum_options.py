@@ -58,6 +58,7 @@ def test_calibrate_defaults_are_the_library_defaults():
     assert signature_defaults(bulk_point)["wall_margin"] == library["wall_margin"]
     assert cli["inverse_drive"] in INVERSE_DRIVES
     assert cli["no_kinematic_g"] is (not library["kinematic_g"])
+    assert cli["no_xi_kernel_correction"] is (not direct["kernel_correction"])
 
 
 def test_evolve_and_hstop_defaults_are_the_library_defaults():

@@ -357,6 +357,28 @@ def test_bad_input_raises_case_error(case, model, message):
     print(f"\n{info.value}")
 
 
+@pytest.mark.parametrize("case", [
+    variant(CHUTE, domain={"theta_deg": 15.0}),  # tan 15 deg = 0.268 < mu_s: below repose
+    {**variant(PLANE, loading={"pressure": 1.0, "shear_stress": 0.29}),  # tau / p < mu_s
+     "loading": {"pressure": 1.0, "shear_stress": 0.29}},
+])
+@pytest.mark.parametrize("model", ["local", "nonlocal"])
+def test_static_ok_writes_the_static_prediction(case, model):
+    """A load below mu_s everywhere: refused by default; with static_ok the model's own
+    prediction, rest (v = g = gamma_dot = 0 at every node, the stresses still the load's),
+    flagged solver.static with the reason."""
+    with pytest.raises(CaseError, match="no steady flow"):
+        solve(case, model=model, nodes=51)
+    profile = solve(case, model=model, nodes=51, static_ok=True)
+    cols = profile.columns
+    assert profile.solver["static"] is True and "no steady flow" in profile.solver["note"]
+    for name in ("v", "g", "gamma_dot"):
+        assert np.all(cols[name] == 0), name
+    assert np.all(cols["mu"] < case["material"]["mu_s"]) and np.all(cols["p"] >= 0)
+    if case["geometry"] == "plane_shear":
+        np.testing.assert_allclose(cols["tau"] / cols["p"], 0.29, rtol=1e-12)
+
+
 def test_example_case_file_is_valid():
     case = load_case(DATA / "henann_annular_nograv.yaml")
     assert case["loading"]["wall_omega"] == 3.3672e-3

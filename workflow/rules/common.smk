@@ -173,6 +173,8 @@ def calibration_args():
             args.append(f"{option} {CALIBRATION[key]}")
     if not CALIBRATION.get("kinematic_g", True):
         args.append("--no-kinematic-g")
+    if not CALIBRATION.get("xi_kernel_correction", True):
+        args.append("--no-xi-kernel-correction")
     args += [
         f"--fix {key}={value}" for key, value in CALIBRATION.get("fix", {}).items()
     ]

@@ -42,13 +42,15 @@ rule solve:
         "../envs/pipeline.yaml"
     shell:
         "python -m continuum solve {input.case} --out {output.profile} --model {wildcards.model} "
-        "--calibration {input.calibration} --dem-fields {input.fields} > {log} 2>&1"
+        "--calibration {input.calibration} --dem-fields {input.fields} --static-ok "
+        "> {log} 2>&1"
 
 
 rule solve_driven:
     # The same models driven by what the DEM measured at the walls instead of the wall speed
     # (continuum solve --drive): the wall shear stress (stress) or the DEM velocities next to
     # the walls (near_wall), so that a model is not blamed for the grains' slip on the walls.
+    # A load below mu_s everywhere (--static-ok): the model's static profile, v = 0, flagged.
     input:
         case=f"{R}/cases/{{case}}/case.yaml",
         calibration=f"{R}/calibration.json",
@@ -65,7 +67,7 @@ rule solve_driven:
     shell:
         "python -m continuum solve {input.case} --out {output.profile} --model {wildcards.model} "
         "--calibration {input.calibration} --dem-fields {input.fields} "
-        "--drive {wildcards.drive} > {log} 2>&1"
+        "--drive {wildcards.drive} --static-ok > {log} 2>&1"
 
 
 rule compare:

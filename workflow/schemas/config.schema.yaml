@@ -257,6 +257,13 @@ properties:
           wall-driven case's drive and its fixed wall's slip fitted with A, so that wall slip
           is not read as nonlocality), or as `continuum solve --drive`: the measured wall
           speed, the measured wall shear stress, the DEM's near-wall velocities
+      xi_kernel_correction:
+        type: boolean
+        default: true
+        description: >-
+          direct extraction: correct A and nu for the kernel's bias, measured by the same
+          extraction on the nonlocal model's own noise-free tables at each table's kernel
+          width (false: --no-xi-kernel-correction)
       kinematic_g:
         type: boolean
         default: true
