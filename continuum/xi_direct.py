@@ -372,8 +372,9 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
                   nodes: int = 2001) -> FieldProfile:
     """The table ``profile`` as the nonlocal model at (``params``, ``A``) would fill it without
     noise: its case solved under its own measured loading (field_profiles.solver_case, drive
-    near_wall where the table has the near-wall velocities: the flowing layer's speed, else the
-    wall's), tau, p and the shear rate smoothed with the table's kernel width at its bins
+    stress: the measured wall shear stress, so that the model's mu(x), on which xi depends, is
+    the table's; where the table lacks it, or gravity drives the flow, the measured wall speed),
+    tau, p and the shear rate smoothed with the table's kernel width at its bins
     (calibration_synthetic.gaussian_smooth, as the inverse fit smooths), mu = tau/p,
     g = gamma_dot/mu; the table's errors (the fit's weights) and masks kept, no time blocks.
     Raises continuum.case.CaseError where the model does not flow (a plug)."""
@@ -385,7 +386,7 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
 
     keys = ("mu_s", "b") if law == "linear" else ("mu_s", "mu_2", "I_0")
     material = {k: float(params[k]) for k in keys} | {"A": float(A)}
-    case = solver_case(profile, material, "near_wall").case
+    case = solver_case(profile, material, "stress").case
     solution = solve(case, "nonlocal", nodes).table
     x = solution[profile.coordinate].to_numpy()
     smooth = {name: gaussian_smooth(x, solution[name].to_numpy(), profile.x, profile.width)
@@ -430,6 +431,18 @@ def kernel_bias(profiles, used, law: str, params: dict, A: float, nu_theta,
     if not kept:
         return {"applied": False, "notes": notes | {"all": "no table the model solves"}}
     sets = [point_set(t, law, params) for t in kept]
+    # the model's tables must carry the information the data carry (a curvature of g at the
+    # used points): plane shear between Neumann walls, e.g., is homogeneous in the model
+    curvature_model = math.sqrt(sum(float(np.sum(t.lap[u] ** 2))
+                                    for t, u in zip(kept, kept_used, strict=True)))
+    curvature_data = math.sqrt(sum(float(np.sum(prepare_table(prof, opts).lap[u] ** 2))
+                                   for prof, u in zip(profiles, used, strict=True) if u.any()))
+    if not curvature_model > 0.01 * curvature_data:
+        return {"applied": False, "notes": notes | {"all": (
+            f"the model's tables have almost no curvature of g at the used points "
+            f"(|lap g| {curvature_model:.2g} against the data's {curvature_data:.2g}): the "
+            "bias is not measured (e.g. plane shear between Neumann walls is homogeneous in "
+            "the model)")}}
     a2_model = float(_fit(kept, sets, kept_used, False, np.array([A**2]))[0][0])
     nu_model = float(_fit(kept, sets, kept_used, True, np.asarray(nu_theta, float))[0][1])
     A_model = math.sqrt(max(a2_model, 0.0))
@@ -520,7 +533,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     if opts.kernel_correction:
         # the A whose model tables the extraction reads as A_raw (fixed point: A <- A A_raw /
         # A_model(A); the first step is the first-order correction)
-        for step in range(1, 6):
+        for step in range(1, 11):
             bias = kernel_bias(profiles, used, law, params, A, theta, opts)
             bias["iterations"] = step
             if not bias["applied"]:
