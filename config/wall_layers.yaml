@@ -1,12 +1,13 @@
 # Wall-layer campaign (docs/calibration.md "Wall layers", issue 18): 2D plane shear between rough
-# walls in a gap twice the default's (H = 40 d), at four wall speeds (bulk I = 0.017, 0.03, 0.08,
-# 0.16), coarse-grained with a narrow kernel (w = 0.5 d: ~22 kernel-independent samples across
-# the gap). In the default campaign's H = 20 d the layers (l ~ 2-6 d) fill the gap and
-# gamma_dot_b, gamma_dot_w/gamma_dot_b and l are degenerate; here the wall-layer fit of every run
-# is determined.
-# Expected wall clock on a 2-core machine (snakemake --cores 2): ~10 minutes, nearly all DEM
-# (measured 2026-12-22, clean clone: 5 min 50 s + 4 min 30 s after a failed V = 16 run, which
-# lost grains). Steps = strain H/(V dt) + prepare_time/dt (dt = 2.57e-4, 822 disks).
+# walls in a gap twice the default's (H = 40 d), at six wall speeds (bulk I = 0.002 - 0.16),
+# coarse-grained with a narrow kernel (w = 0.5 d: ~22 kernel-independent samples across the
+# gap). In the default campaign's H = 20 d the layers (l ~ 2-6 d) fill the gap and gamma_dot_b,
+# gamma_dot_w/gamma_dot_b and l are degenerate; here the wall-layer fit of five of the six runs
+# is determined (not V = 0.5: its bulk rate is not resolved).
+# Expected wall clock on a 2-core machine (snakemake --cores 2): ~35 minutes, nearly all DEM
+# (2026-12-22: the four fastest runs 10 min in a clean clone; V = 0.5 and 0.25 took 16 and 22 min
+# side by side, one core each, as the slowest pair). Steps = strain H/(V dt) + prepare_time/dt
+# (dt = 2.57e-4, 822 disks): 10 M for V = 0.25.
 #   snakemake --configfile config/wall_layers.yaml
 # The averaged strain is set by the time correlation of the profile (tau_int ~ 3 strain units at
 # V = 4 and 8, 1 at V = 2).
@@ -41,6 +42,12 @@ cases:
   # top wall lifts off)
   - {name: wl_V1, geometry: plane_shear, loading: {wall_velocity: 1.0},
      run: {strain: 20.0, dumps: 160}}
+  # below the quasi-static I ~ 0.01: the bulk creeps at mu ~ mu_s (V = 0.5: its rate is not
+  # resolved, the layers fill the gap; V = 0.25: bulk mu below mu_s, the layers set the flow)
+  - {name: wl_V0.5, geometry: plane_shear, loading: {wall_velocity: 0.5},
+     run: {strain: 20.0, dumps: 160}}
+  - {name: wl_V0.25, geometry: plane_shear, loading: {wall_velocity: 0.25},
+     run: {strain: 16.0, dumps: 128}}
 
 coarse_graining:
   kernel: gaussian
@@ -52,7 +59,7 @@ coarse_graining:
 calibration:
   law: linear
   wall_margin: 5
-  cases: [wl_V8, wl_V4, wl_V2, wl_V1]
+  cases: [wl_V8, wl_V4, wl_V2, wl_V1, wl_V0.5, wl_V0.25]
   method: both
   # plane shear alone measures A only through its wall layers: the NGF wall fluidity g_w at both
   # walls of every run fitted jointly with A (the NGF reading of the wall layers; 4 s)
