@@ -647,7 +647,7 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
                 f"the methods disagree: direct - inverse = {diff:.3g} > 2 sigma = "
                 f"{2 * sigma:.3g}")
     flags = list(out.get("A_inverse", {}).get("flags", []))
-    for key in ("kernel_bias_flag", "nu_flag"):
+    for key in ("kernel_bias_flag", "kernel_correction_flag", "nu_flag"):
         if key in out.get("A_direct", {}):
             flags.append(out["A_direct"][key])
     if out.get("A_comparison", {}).get("disagree"):

@@ -540,9 +540,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
                 A = A_raw
                 break
             A_next = A * A_raw / bias["A_model"]
-            converged = abs(A_next / A - 1.0) < 1e-3
+            bias["converged"] = abs(A_next / A - 1.0) < 1e-3
             A = A_next
-            if converged:
+            if bias["converged"]:
                 break
     scale = A / A_raw  # A's errors scale with it (the bias is relative)
     if bias["applied"]:
@@ -581,6 +581,11 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             "direct A is biased high (docs/calibration.md, kernel-width bias)"
             + (f"; corrected by the model's own bias ({bias['relative_bias_A']:+.1%}), which "
                "assumes the model's profile shapes" if bias["applied"] else ""))
+    if bias["applied"] and not bias["converged"]:
+        result["kernel_correction_flag"] = (
+            f"the kernel-bias correction did not converge in {bias['iterations']} steps (last "
+            f"step {bias['A_model'] / A_raw - 1.0:+.2%} from the measured A): A_direct is its "
+            "last iterate")
     nu = {"value": float(theta[1]), "value_uncorrected": nu_raw, "error": nu_err,
           "error_statistical": nu_stat,
           "error_from_local_law": math.sqrt(nu_law_var),
