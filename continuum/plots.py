@@ -338,7 +338,7 @@ def xi_figure(xi: pd.DataFrame, mu_s: float, d: float = 1.0,
         x = np.geomspace(shown.min() / 1.5, shown.max() * 1.5, 100)
     else:
         x = np.geomspace(1e-3, 1.0, 100)
-    line_colors = ("k", "tab:purple", "tab:brown", "tab:olive")
+    line_colors = ("k", "tab:purple", "0.55", "tab:olive")
     handles = [Line2D([], [], color=colors[n], marker="o", ls="none", label=n) for n in names]
     handles.append(Line2D([], [], color="0.4", marker="o", mfc="none", ls="none", alpha=0.5,
                           label="masked point (xi.csv reason)"))

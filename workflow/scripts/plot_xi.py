@@ -42,12 +42,17 @@ def plot(calibration_path, out_path) -> None:
         return
     xi = pd.read_csv(path)
     amplitudes = []
-    if isinstance(calibration.get("A_direct"), dict):
-        amplitudes.append(("direct", calibration["A_direct"]["value"],
-                           calibration["A_direct"].get("error")))
+    direct = calibration.get("A_direct")
+    corrected = isinstance(direct, dict) and (direct.get("kernel_bias") or {}).get("applied")
+    if isinstance(direct, dict):
+        amplitudes.append(("direct, kernel-bias corrected" if corrected else "direct",
+                           direct["value"], direct.get("error")))
     if isinstance(calibration.get("A_inverse"), dict):
         amplitudes.append(("inverse", calibration["A_inverse"]["value"],
                            calibration["A_inverse"].get("error")))
+    if corrected:  # the points are the tables' own xi: they follow the uncorrected fit
+        amplitudes.append(("direct, as read (no correction)", direct["value_uncorrected"],
+                           None))
     if not amplitudes and isinstance(calibration.get("A"), int | float):
         amplitudes.append((calibration.get("A_method", "used"), calibration["A"],
                            calibration.get("A_err")))
