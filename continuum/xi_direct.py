@@ -544,7 +544,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             A = A_next
             if bias["converged"]:
                 break
-    scale = A / A_raw  # A's errors scale with it (the bias is relative)
+    # A's errors stay those of the value as read: the correction itself varies with the data
+    # (the used points, the local law), so scaling them with it understates them (block
+    # bootstrap of the default campaign: spread 1.56 times the scaled error, 1.08 the unscaled)
     if bias["applied"]:
         theta = np.array([theta[0], nu_raw - bias["bias_nu"]])
     xi_used = xi_table.loc[xi_table["used"] == 1]
@@ -553,10 +555,10 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     xi_over_w = float(np.median(xi_used["xi"].to_numpy() / widths))
     result = {
         "value": A,
-        "error": scale * math.sqrt(var_A + law_var),
-        "error_statistical": scale * math.sqrt(var_A),
-        "error_from_local_law": scale * math.sqrt(law_var),
-        "error_statistical_kernel": scale * math.sqrt(var_A_kernel),
+        "error": math.sqrt(var_A + law_var),
+        "error_statistical": math.sqrt(var_A),
+        "error_from_local_law": math.sqrt(law_var),
+        "error_statistical_kernel": math.sqrt(var_A_kernel),
         "value_uncorrected": A_raw,
         "kernel_bias": bias,
         "noise_covariance": {t.profile.name: ("blocks" if t.block_dev is not None else "kernel")

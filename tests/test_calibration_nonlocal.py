@@ -95,7 +95,7 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
     mean over the seeds must be closer to the truth than the uncorrected one's.
     Measured on these seeds (100 .. 139): inverse 34/40 (the n_eff/n curvature interval it
     replaces: also 34/40; over 142 seeds 91.5 %, the sandwich errors 3 % larger, 92 %), direct
-    36/40 corrected, 33/40 uncorrected (over 160 seeds 139 and 127: 87 % and 79 %; mean A
+    36/40 corrected, 33/40 uncorrected (over 160 seeds 140 and 127: 87.5 % and 79 %; mean A
     0.5442 and 0.5586, true 0.55; what is left is a -1 % bias from noise and a spread 1.12 times
     the error). What is left of the inverse fit's under-coverage (its spread is 1.1 times its
     error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
