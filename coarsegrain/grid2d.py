@@ -221,12 +221,11 @@ class GridAccumulator:
         out = self._derive(self.sums.mean())
         per_block = [self._derive(b) for b in blocks]
         self.x_averages = {}  # name -> (x-mean (bins_y,), its standard error over the blocks)
-        stacked_all = {}  # every field's block values (blocks, bins_x, bins_y)
-        names = list(out)
-        for name in names:
+        empty = np.empty((0, len(self.xc), len(self.yc)))
+        block_values = {}  # every field's value in every block (blocks, bins_x, bins_y)
+        for name in list(out):
             stacked = np.stack([b[name] for b in per_block]) if per_block else None
-            if stacked is not None:
-                stacked_all[name] = stacked
+            block_values[name] = empty if stacked is None else stacked
             out[f"{name}_err"] = (standard_error(stacked) if per_block
                                   else np.full_like(out[name], np.nan))
             with warnings.catch_warnings():  # y rows without grains: NaN, silently
@@ -237,10 +236,7 @@ class GridAccumulator:
                     else np.full(len(self.yc), np.nan))
         self.block_info = {"tau_int_frames": tau, "blocks": len(blocks),
                            "block_frames": max(length, self.sums.block_len)}
-        if not with_blocks:
-            return out
-        empty = np.empty((0, len(self.xc), len(self.yc)))
-        return out, {name: stacked_all.get(name, empty) for name in names}
+        return (out, block_values) if with_blocks else out
 
     def _derive(self, mean: np.ndarray) -> dict[str, np.ndarray]:
         """Fields of mean kernel sums (bins_x, bins_y, channels): :func:`.fields.from_grid_sums`."""
@@ -350,12 +346,10 @@ def grid_fields_widths(inputs, case: dict, *, kernel: str = "gaussian",
                 "stress_source": "contact" if acc.have_contacts else None}
         if len(widths) > 1:
             meta["one_pass_widths"] = widths
-        fields = acc.fields(with_blocks=blocks)
-        per_block = ()
-        if blocks:
-            fields, per_block = fields[0], (fields[1],)
+        fields, block_values = acc.fields(with_blocks=True)
         meta.update(acc.block_info)
-        out.append((acc.xc, acc.yc, fields, meta, acc.x_averages, *per_block))
+        item = (acc.xc, acc.yc, fields, meta, acc.x_averages)
+        out.append(item + (block_values,) if blocks else item)
     return out
 
 

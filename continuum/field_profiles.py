@@ -296,6 +296,13 @@ def read_block_values(path: str | Path, meta: dict, coord: str, x: np.ndarray
     return {c: table[c].to_numpy(float).reshape(nb, x.size) for c in names}
 
 
+def solver_material(law: str, params: Mapping, A: float) -> dict:
+    """The ``material`` that :func:`solver_case` takes: the law's parameters (mu_s, b | mu_s,
+    mu_2, I_0) of ``params`` and the nonlocal amplitude ``A``, as floats."""
+    keys = ("mu_s", "b") if law == "linear" else ("mu_s", "mu_2", "I_0")
+    return {k: float(params[k]) for k in keys} | {"A": float(A)}
+
+
 class SolverCase(NamedTuple):
     """What :func:`solver_case` returns: the case, where its loading came from (for the
     output), and the solve stage's drive that loaded it (``None``: the case's own loading)."""

@@ -242,17 +242,17 @@ def solve(case: dict, model: str = "nonlocal", nodes: int = DEFAULT_NODES,
         check_below_mu_2(geometry, material, x, wall_mu)
         state = _state(geometry, material, model, x, wall_mu)
         static = not np.any(state.shear_rate > 0)
-        why = (f"case '{case['name']}': {geometry.drive_description()} keeps mu <= "
-               f"material.mu_s = {material.mu_s} everywhere (max mu = "
-               f"{state.stress.mu.max():.6g}) and no boundary fluidity is imposed: "
-               f"the {model} model has no steady flow (static)")
-        if static and not static_ok:
-            raise CaseError(why)
-        solver.update(control="stress" if geometry.wall_driven else "gravity",
-                      **geometry.wall_report(wall_mu))
         if static:
+            why = (f"case '{case['name']}': {geometry.drive_description()} keeps mu <= "
+                   f"material.mu_s = {material.mu_s} everywhere (max mu = "
+                   f"{state.stress.mu.max():.6g}) and no boundary fluidity is imposed: "
+                   f"the {model} model has no steady flow (static)")
+            if not static_ok:
+                raise CaseError(why)
             state.v = np.zeros_like(x)
             solver.update(static=True, note=why)
+        solver.update(control="stress" if geometry.wall_driven else "gravity",
+                      **geometry.wall_report(wall_mu))
     if model == "nonlocal":
         solver["method"] = ("|mu - mu_s| (g - g_loc) = A^2 d^2 shape(mu) lap(g); second-order "
                             "conservative finite differences, tridiagonal banded LU; "

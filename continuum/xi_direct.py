@@ -381,12 +381,10 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
     import copy
 
     from continuum.calibration_synthetic import gaussian_smooth
-    from continuum.field_profiles import solver_case
+    from continuum.field_profiles import solver_case, solver_material
     from continuum.steady import solve
 
-    keys = ("mu_s", "b") if law == "linear" else ("mu_s", "mu_2", "I_0")
-    material = {k: float(params[k]) for k in keys} | {"A": float(A)}
-    case = solver_case(profile, material, "stress").case
+    case = solver_case(profile, solver_material(law, params, A), "stress").case
     solution = solve(case, "nonlocal", nodes).table
     x = solution[profile.coordinate].to_numpy()
     smooth = {name: gaussian_smooth(x, solution[name].to_numpy(), profile.x, profile.width)
@@ -400,7 +398,7 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
     return model
 
 
-def kernel_bias(profiles, used, law: str, params: dict, A: float, nu_theta,
+def kernel_bias(tables, used, law: str, params: dict, A: float, nu_theta,
                 opts: DirectOptions) -> dict:
     """The kernel's bias of the direct A and nu at (``params``, ``A``), measured on the model.
 
@@ -414,14 +412,16 @@ def kernel_bias(profiles, used, law: str, params: dict, A: float, nu_theta,
     whose model tables the extraction reads as the measured A, and nu additively
     (nu - (nu_model - 1/2) at that A). It assumes that the model's profiles have the DEM's
     shape near the used points (their creep decay); on tables the model made it removes the
-    bias (tests/test_calibration_nonlocal.py). Tables the model cannot solve (a plug) are left
-    out of it."""
+    bias (tests/test_calibration_nonlocal.py). ``tables``: the data's :func:`prepare_table`
+    results, ``used`` their used points. Tables the model cannot solve (a plug) are left out of
+    it."""
     from continuum.case import CaseError
 
     kept, kept_used, notes = [], [], {}
-    for prof, u in zip(profiles, used, strict=True):
+    for t, u in zip(tables, used, strict=True):
         if not u.any():
             continue
+        prof = t.profile
         try:
             kept.append(prepare_table(model_profile(prof, law, params, A), opts))
         except CaseError as exc:
@@ -435,8 +435,8 @@ def kernel_bias(profiles, used, law: str, params: dict, A: float, nu_theta,
     # used points): plane shear between Neumann walls, e.g., is homogeneous in the model
     curvature_model = math.sqrt(sum(float(np.sum(t.lap[u] ** 2))
                                     for t, u in zip(kept, kept_used, strict=True)))
-    curvature_data = math.sqrt(sum(float(np.sum(prepare_table(prof, opts).lap[u] ** 2))
-                                   for prof, u in zip(profiles, used, strict=True) if u.any()))
+    curvature_data = math.sqrt(sum(float(np.sum(t.lap[u] ** 2))
+                                   for t, u in zip(tables, used, strict=True)))
     if not curvature_model > 0.01 * curvature_data:
         return {"applied": False, "notes": notes | {"all": (
             f"the model's tables have almost no curvature of g at the used points "
@@ -534,7 +534,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         # the A whose model tables the extraction reads as A_raw (fixed point: A <- A A_raw /
         # A_model(A); the first step is the first-order correction)
         for step in range(1, 11):
-            bias = kernel_bias(profiles, used, law, params, A, theta, opts)
+            bias = kernel_bias(tables, used, law, params, A, theta, opts)
             bias["iterations"] = step
             if not bias["applied"]:
                 A = A_raw

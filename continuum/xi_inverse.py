@@ -95,7 +95,7 @@ from continuum.__main__ import (
 )
 from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
-from continuum.field_profiles import FieldProfile, solver_case
+from continuum.field_profiles import FieldProfile, solver_case, solver_material
 from continuum.noise_correlation import KERNELS, NOISE_MODELS, velocity_rate_correlation
 from continuum.options import A_BOUNDS, INVERSE_DRIVE, RATE_FLOOR, XI_WALL_MARGIN
 from continuum.steady import solve
@@ -245,8 +245,7 @@ class Problem:
         self.evaluations = 0
 
     def material(self, values: dict) -> dict:
-        keys = ("mu_s", "b") if self.law == "linear" else ("mu_s", "mu_2", "I_0")
-        return {k: float(values[k]) for k in keys} | {"A": float(values["A"])}
+        return solver_material(self.law, values, values["A"])
 
     def case_residuals(self, data: CaseData, values: dict) -> np.ndarray:
         prof = data.profile

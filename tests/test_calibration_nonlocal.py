@@ -232,16 +232,17 @@ def test_kernel_correction_is_not_applied_where_the_model_carries_no_curvature(t
     from continuum.xi_direct import DirectOptions, kernel_bias, prepare_table
 
     path = tables(tmp_path, np.random.default_rng(3), cases=PLANE[2:3])[0]
-    profile = read_field_profile(path)
-    used = prepare_table(profile, DirectOptions()).base_reason == ""
+    table = prepare_table(read_field_profile(path), DirectOptions())
+    used = table.base_reason == ""
     assert used.sum() > 20
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
-    bias = kernel_bias([profile], [used], "linear", params, 0.5, np.array([0.25, 0.5]),
+    bias = kernel_bias([table], [used], "linear", params, 0.5, np.array([0.25, 0.5]),
                        DirectOptions())
     assert bias["applied"] is False and "no curvature" in bias["notes"]["all"]
     # the annulus' model tables do carry it: the bias is measured, positive (A read high)
-    annulus = read_field_profile(tables(tmp_path / "a", None, cases=(ANNULAR,))[0])
-    used = prepare_table(annulus, DirectOptions()).base_reason == ""
+    annulus = prepare_table(read_field_profile(tables(tmp_path / "a", None, cases=(ANNULAR,))[0]),
+                            DirectOptions())
+    used = annulus.base_reason == ""
     bias = kernel_bias([annulus], [used], "linear", params, TRUE["A"],
                        np.array([TRUE["A"] ** 2, 0.5]), DirectOptions())
     assert bias["applied"] and 0 < bias["relative_bias_A"] < 0.1
