@@ -38,6 +38,7 @@ from continuum.options import (
     RELAX_MAX_STEPS,
     RELAX_T0,
     RELAX_TOL,
+    XI_NOISE_REPLICAS,
     XI_SIGNIFICANCE,
     XI_WALL_MARGIN,
     XI_WINDOW,
@@ -334,6 +335,9 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-xi-kernel-correction", action="store_true",
                         help="direct: report A and nu without the correction of the kernel's "
                         "bias (measured on the model's own noise-free tables)")
+    parser.add_argument("--xi-noise-replicas", type=_at_least(0), default=XI_NOISE_REPLICAS,
+                        metavar="N", help="direct: noisy copies of the model's tables that "
+                        "measure the noise's bias and the extraction's spread (0: none)")
     parser.add_argument("--no-kinematic-g", action="store_true",
                         help="direct: do not extend g by the kinematic fluidity F(phi) dv/d "
                         "where the shear rate is not resolved")

@@ -647,7 +647,7 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
                 f"the methods disagree: direct - inverse = {diff:.3g} > 2 sigma = "
                 f"{2 * sigma:.3g}")
     flags = list(out.get("A_inverse", {}).get("flags", []))
-    for key in ("kernel_bias_flag", "kernel_correction_flag", "nu_flag"):
+    for key in ("kernel_bias_flag", "kernel_correction_flag", "noise_bias_flag", "nu_flag"):
         if key in out.get("A_direct", {}):
             flags.append(out["A_direct"][key])
     if out.get("A_comparison", {}).get("disagree"):
@@ -985,7 +985,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         wall_fluidity=args.fit_wall_fluidity, xi_csv=out.with_name("xi.csv"),
         direct_options=DirectOptions(window=args.xi_window, wall_margin=args.xi_wall_margin,
                                      z=args.xi_significance,
-                                     kernel_correction=not args.no_xi_kernel_correction),
+                                     kernel_correction=not args.no_xi_kernel_correction,
+                                     noise_replicas=args.xi_noise_replicas),
         inverse_options=InverseOptions(A_bounds=tuple(args.A_bounds),
                                        rate_floor=args.rate_floor, drive=args.inverse_drive,
                                        wall_margin=args.xi_wall_margin),

@@ -24,6 +24,7 @@ XI_WINDOW = 3.0  # DirectOptions.window, --xi-window: half-width of a local fit 
 XI_WALL_MARGIN = 2.0  # DirectOptions/InverseOptions.wall_margin, --xi-wall-margin (kernel widths)
 XI_SIGNIFICANCE = 2.0  # DirectOptions.z, --xi-significance (standard errors)
 XI_KERNEL_CORRECTION = True  # DirectOptions.kernel_correction, --no-xi-kernel-correction
+XI_NOISE_REPLICAS = 32  # DirectOptions.noise_replicas, --xi-noise-replicas (0: no noise-bias step)
 A_BOUNDS = (0.02, 3.0)  # InverseOptions.A_bounds, --A-bounds: the inverse fit's search interval
 RATE_FLOOR = 1.0  # InverseOptions.rate_floor, --rate-floor (median shear-rate errors)
 INVERSE_DRIVE = "fitted"  # InverseOptions.drive, --inverse-drive (one of __main__.INVERSE_DRIVES)

@@ -40,10 +40,20 @@ with mu) that the kernel model leaves out. The masks (significance of g - g_loc 
 xi_err use the same blocks' variances per bin (:func:`point_variances`); ``noise_covariance``
 per case says which covariance each table got and ``error_statistical_kernel`` is A's error with
 the kernel model for every table.
+
+Biases (docs/calibration.md, "Kernel-width bias"): the kernel smooths xi's variation, which
+biases A high as w^2; :func:`kernel_bias` measures it on the model's noise-free tables and
+:func:`extract` iterates A to the value whose model tables read as the data do. The noise adds
+a bias of its own (selection on noisy significance, a ratio of noisy quantities), measured by
+:func:`noise_bias` on noisy copies of the model's tables, whose spread also bounds A's and nu's
+statistical errors from below (the sandwich understates nu's: its linearisation holds the used
+points fixed).
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -53,7 +63,13 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from continuum.field_profiles import FieldProfile
-from continuum.options import XI_KERNEL_CORRECTION, XI_SIGNIFICANCE, XI_WALL_MARGIN, XI_WINDOW
+from continuum.options import (
+    XI_KERNEL_CORRECTION,
+    XI_NOISE_REPLICAS,
+    XI_SIGNIFICANCE,
+    XI_WALL_MARGIN,
+    XI_WINDOW,
+)
 from continuum.rheology import JopLaw, LinearLaw
 
 
@@ -70,6 +86,8 @@ class DirectOptions:
     min_points: int = 5  # bins in a local fit (>= 4 for a quadratic with one spare)
     kernel_shift: float = math.inf  # mask points whose estimated kernel bias of xi^2 exceeds it
     kernel_correction: bool = XI_KERNEL_CORRECTION  # correct A and nu for the kernel's bias
+    noise_replicas: int = XI_NOISE_REPLICAS  # noisy model tables for the noise's bias (0: none)
+    replica_seed: int = 0  # their random numbers (fixed: the result is reproducible)
 
 
 def make_law(law: str, params: dict):
@@ -142,9 +160,27 @@ class TableExtraction:
     # time blocks' deviations from their mean of g, mu, p ((nb, n) each; 0 at invalid bins),
     # or None: the kernel model's covariance (module docstring)
     block_dev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    G1: np.ndarray | None = None  # the local fit's slope map
+    # the kernel model's var(G0 g), var(Glap g), cov(G0 g, Glap g) per bin, and the blocks'
+    # (G0 dg_b, Glap dg_b) ((nb, n) each, None without blocks): the maps' noise, computed once
+    g_map_variances: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    block_maps: tuple[np.ndarray, np.ndarray] | None = None
+
+    def with_values(self, profile: FieldProfile) -> TableExtraction:
+        """This table with ``profile``'s values of g and mu (same bins, errors and masks): the
+        same maps, covariances, blocks and masks, the fitted quantities recomputed."""
+        valid = self.base_reason != "empty_or_nan"
+        g = np.where(valid, profile.values["g"], 0.0)
+        mu = np.where(valid, profile.values["mu"], 0.0)
+        ghat = self.G0 @ g
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dlng = (self.G1 @ g) / ghat
+        return dataclasses.replace(self, profile=profile, ghat=ghat, lap=self.Glap @ g,
+                                   dlng_dx=dlng, dmu_dx=self.G1 @ mu)
 
 
 MIN_BLOCKS = 5  # time blocks below which a table's empirical covariance is not used
+NOISE_BIAS_FLAG = 0.10  # a noise bias of the direct A beyond this fraction is flagged
 
 
 def block_deviations(profile: FieldProfile, valid: np.ndarray):
@@ -185,8 +221,13 @@ def prepare_table(profile: FieldProfile, opts: DirectOptions) -> TableExtraction
     ghat = G0 @ g
     with np.errstate(divide="ignore", invalid="ignore"):
         dlng = (G1 @ g) / ghat
-    return TableExtraction(profile, ghat, Glap @ g, G0, Glap, cov("g"), cov("mu"), cov("p"),
-                           reason, dlng, G1 @ mu, block_deviations(profile, valid))
+    cov_g = cov("g")
+    G0C = G0 @ cov_g
+    blocks = block_deviations(profile, valid)
+    return TableExtraction(
+        profile, ghat, Glap @ g, G0, Glap, cov_g, cov("mu"), cov("p"), reason, dlng, G1 @ mu,
+        blocks, G1, (_rowdot(G0C, G0), _rowdot(Glap @ cov_g, Glap), _rowdot(G0C, Glap)),
+        None if blocks is None else (blocks[0] @ G0.T, blocks[0] @ Glap.T))
 
 
 @dataclass
@@ -223,6 +264,11 @@ def point_set(t: TableExtraction, law: str, params: dict) -> PointSet:
                     mu - params["mu_s"], shape, dshape)
 
 
+def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """sum_j a_ij b_ij: the diagonal of a b^T (with a = J C: of J C J^T) without forming it."""
+    return np.sum(a * b, axis=1)
+
+
 def point_variances(t: TableExtraction, ps: PointSet, noise: str = "auto"):
     """Per bin var(M), var(lap g) and cov(M, lap g), M = ghat - g_loc(mu, p).
 
@@ -232,17 +278,15 @@ def point_variances(t: TableExtraction, ps: PointSet, noise: str = "auto"):
     bins' real correlation and that between g, mu and p); else (``kernel``, or no blocks) the
     kernel model's covariances, g, mu and p independent."""
     if noise == "auto" and t.block_dev is not None:
-        dg, dmu, dp = t.block_dev
-        nb = dg.shape[0]
-        dL = dg @ t.Glap.T  # (nb, n)
-        dM = dg @ t.G0.T - ps.dgl_dmu * dmu - ps.dgl_dp * dp
+        _, dmu, dp = t.block_dev
+        dG0, dL = t.block_maps  # (nb, n)
+        nb = dmu.shape[0]
+        dM = dG0 - ps.dgl_dmu * dmu - ps.dgl_dp * dp
         norm = nb * (nb - 1)
         return (np.sum(dM**2, axis=0) / norm, np.sum(dL**2, axis=0) / norm,
                 np.sum(dM * dL, axis=0) / norm)
-    var_M = np.einsum("ij,jk,ik->i", t.G0, t.cov_g, t.G0) + ps.dgl_dmu**2 * np.diag(
-        t.cov_mu) + ps.dgl_dp**2 * np.diag(t.cov_p)
-    var_L = np.einsum("ij,jk,ik->i", t.Glap, t.cov_g, t.Glap)
-    cov_ML = np.einsum("ij,jk,ik->i", t.G0, t.cov_g, t.Glap)
+    var_G0, var_L, cov_ML = t.g_map_variances
+    var_M = var_G0 + ps.dgl_dmu**2 * np.diag(t.cov_mu) + ps.dgl_dp**2 * np.diag(t.cov_p)
     return var_M, var_L, cov_ML
 
 
@@ -285,24 +329,35 @@ def _alpha(ps: PointSet, nu: float = 0.5):
 
 
 def _residual_parts(t: TableExtraction, ps: PointSet, u: np.ndarray, nu: float, beta: float):
-    """(r_k, J_g, J_mu, J_p) of r_k = a_k M_k - beta D_k at the used points (a with exponent
-    nu), the Jacobians mapping the table's g, mu and p onto r."""
+    """(r_k, J_g, J_mu, J_p, idx) of r_k = a_k M_k - beta D_k at the used points idx (a with
+    exponent nu), the Jacobians mapping the table's g, mu and p onto r; J_g = a G0 - c Glap
+    (rows idx) is given as (a, c = beta d^2)."""
     idx = np.flatnonzero(u)
     alpha, dalpha = _alpha(ps, nu)
-    d2 = t.profile.d ** 2
     r = alpha[idx] * ps.M[idx] - beta * ps.D[idx]
-    J_g = alpha[idx, None] * t.G0[idx] - beta * d2 * t.Glap[idx]
+    J_g = (alpha[idx], beta * t.profile.d ** 2)
     jm = dalpha[idx] * ps.M[idx] - alpha[idx] * ps.dgl_dmu[idx]
     jp = -alpha[idx] * ps.dgl_dp[idx]
     return r, J_g, jm, jp, idx
 
 
+def _g_jacobian(t: TableExtraction, J_g, idx) -> np.ndarray:
+    """The rows a_k G0_k - c Glap_k of J_g (:func:`_residual_parts`)."""
+    a, c = J_g
+    return a[:, None] * t.G0[idx] - c * t.Glap[idx]
+
+
 def _variance_diag(t: TableExtraction, J_g, jm, jp, idx) -> np.ndarray:
-    return (np.einsum("ij,jk,ik->i", J_g, t.cov_g, J_g) + jm**2 * np.diag(t.cov_mu)[idx]
-            + jp**2 * np.diag(t.cov_p)[idx])
+    """var(r_k) of the kernel model: with J_g = a G0 - c Glap, J_g C J_g^T's diagonal is
+    a^2 var(G0 g) - 2 a c cov(G0 g, Glap g) + c^2 var(Glap g)."""
+    a, c = J_g
+    var_G0, var_L, cov_G0L = (v[idx] for v in t.g_map_variances)
+    return (a**2 * var_G0 - 2 * a * c * cov_G0L + c**2 * var_L
+            + jm**2 * np.diag(t.cov_mu)[idx] + jp**2 * np.diag(t.cov_p)[idx])
 
 
 def _full_covariance(t: TableExtraction, J_g, jm, jp, idx) -> np.ndarray:
+    J_g = _g_jacobian(t, J_g, idx)
     return (J_g @ t.cov_g @ J_g.T + jm[:, None] * t.cov_mu[np.ix_(idx, idx)] * jm[None, :]
             + jp[:, None] * t.cov_p[np.ix_(idx, idx)] * jp[None, :])
 
@@ -319,13 +374,16 @@ def _standardised(theta, tables, sets, used, fit_nu: bool) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _fit(tables, sets, used, fit_nu: bool, start, noise: str = "auto"):
+def _fit(tables, sets, used, fit_nu: bool, start, noise: str = "auto",
+         covariance: bool = True):
     """Effective-variance fit of beta (= A^2 or C^2) [and nu]; sandwich covariance
-    (:func:`_sandwich`)."""
+    (:func:`_sandwich`; None without ``covariance``)."""
     lower = [0.0, 0.0] if fit_nu else [0.0]
     upper = [np.inf, 3.0] if fit_nu else [np.inf]
     result = least_squares(_standardised, start, bounds=(lower, upper), x_scale="jac",
                            args=(tables, sets, used, fit_nu), xtol=1e-12, ftol=1e-12)
+    if not covariance:
+        return result.x, None
     return result.x, _sandwich(result.x, tables, sets, used, fit_nu, noise)
 
 
@@ -348,10 +406,12 @@ def _sandwich(theta, tables, sets, used, fit_nu: bool, noise: str = "auto") -> n
         WJ = W[:, None] * J
         H += J.T @ WJ
         if noise == "auto" and t.block_dev is not None:
-            dg, dmu, dp = t.block_dev
-            dr = dg @ J_g.T + dmu[:, idx] * jm + dp[:, idx] * jp  # (nb, points)
+            _, dmu, dp = t.block_dev
+            dG0, dL = t.block_maps
+            a, c = J_g
+            dr = a * dG0[:, idx] - c * dL[:, idx] + dmu[:, idx] * jm + dp[:, idx] * jp
             projected = dr @ WJ
-            nb = dg.shape[0]
+            nb = dmu.shape[0]
             B += projected.T @ projected / (nb * (nb - 1))
         else:
             B += WJ.T @ _full_covariance(t, J_g, jm, jp, idx) @ WJ
@@ -378,8 +438,6 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
     (calibration_synthetic.gaussian_smooth, as the inverse fit smooths), mu = tau/p,
     g = gamma_dot/mu; the table's errors (the fit's weights) and masks kept, no time blocks.
     Raises continuum.case.CaseError where the model does not flow (a plug)."""
-    import copy
-
     from continuum.calibration_synthetic import gaussian_smooth
     from continuum.field_profiles import solver_case, solver_material
     from continuum.steady import solve
@@ -396,6 +454,26 @@ def model_profile(profile: FieldProfile, law: str, params: dict, A: float,
         model.values.update(mu=mu, p=smooth["p"], g=smooth["gamma_dot"] / mu)
     model.blocks = None
     return model
+
+
+def _model_tables(tables, used, law: str, params: dict, A: float, opts: DirectOptions):
+    """(model tables, the data's tables, used points, notes) for the data tables with used
+    points, each paired with its :func:`model_profile` at (``params``, ``A``), prepared; the
+    tables the model cannot solve (a plug) are left out with a note."""
+    from continuum.case import CaseError
+
+    model, data, kept_used, notes = [], [], [], {}
+    for t, u in zip(tables, used, strict=True):
+        if not u.any():
+            continue
+        try:
+            model.append(prepare_table(model_profile(t.profile, law, params, A), opts))
+        except CaseError as exc:
+            notes[t.profile.name] = f"left out: {exc}"
+            continue
+        data.append(t)
+        kept_used.append(u)
+    return model, data, kept_used, notes
 
 
 def kernel_bias(tables, used, law: str, params: dict, A: float, nu_theta,
@@ -415,19 +493,7 @@ def kernel_bias(tables, used, law: str, params: dict, A: float, nu_theta,
     bias (tests/test_calibration_nonlocal.py). ``tables``: the data's :func:`prepare_table`
     results, ``used`` their used points. Tables the model cannot solve (a plug) are left out of
     it."""
-    from continuum.case import CaseError
-
-    kept, kept_used, notes = [], [], {}
-    for t, u in zip(tables, used, strict=True):
-        if not u.any():
-            continue
-        prof = t.profile
-        try:
-            kept.append(prepare_table(model_profile(prof, law, params, A), opts))
-        except CaseError as exc:
-            notes[prof.name] = f"left out: {exc}"
-            continue
-        kept_used.append(u)
+    kept, _, kept_used, notes = _model_tables(tables, used, law, params, A, opts)
     if not kept:
         return {"applied": False, "notes": notes | {"all": "no table the model solves"}}
     sets = [point_set(t, law, params) for t in kept]
@@ -452,6 +518,83 @@ def kernel_bias(tables, used, law: str, params: dict, A: float, nu_theta,
             "method": "the extraction's own fit (same points and weights) on noise-free "
                       "tables of the nonlocal model, smoothed with each table's kernel width: "
                       "A such that A_model(A) = the measured A; nu - (nu_model - 1/2)"}
+
+
+def noise_draws(t: TableExtraction, rng: np.random.Generator, n: int):
+    """``n`` draws (n, bins) each of the noise of g, mu and p with table ``t``'s covariance.
+
+    With time blocks: sum_b z_b dF_b / sqrt(nb (nb - 1)), z_b ~ N(0, 1) shared by g, mu and p,
+    whose covariance is the blocks' covariance of the mean (:func:`point_variances`) with the
+    bins' and the fields' correlations; else the kernel model's, g, mu and p independent, each
+    diag(err) R diag(err)."""
+    if t.block_dev is not None:
+        nb = t.block_dev[0].shape[0]
+        z = rng.standard_normal((n, nb)) / math.sqrt(nb * (nb - 1))
+        return tuple(z @ dev for dev in t.block_dev)
+    draws = []
+    for cov in (t.cov_g, t.cov_mu, t.cov_p):
+        lam, vec = np.linalg.eigh(cov)
+        root = vec * np.sqrt(np.clip(lam, 0.0, None))
+        draws.append(rng.standard_normal((n, cov.shape[0])) @ root.T)
+    return tuple(draws)
+
+
+def noise_bias(tables, used, law: str, params: dict, A: float, opts: DirectOptions) -> dict:
+    """The whole extraction's bias and spread under the data's noise, at (``params``, ``A``).
+
+    :func:`kernel_bias` holds the data's used points, so it measures the smoothing's bias only.
+    The noise adds one of its own: points are selected on the significance of a noisy lap g
+    and g - g_loc (a point whose noise raised |lap g| is kept more often, and reads xi too
+    short), and the fit's weights and the ratio of noisy M and lap g are not linear in the
+    noise: on the synthetic tables of tests/test_calibration_nonlocal.py (w = 0.5 d) A is read
+    1 % low, 0.7 of its standard error. It is measured by a parametric bootstrap: the whole
+    extraction (masks, weights, fit of A and of nu) is run on ``opts.noise_replicas`` copies of
+    the model's tables (:func:`model_profile`), each given noise with the data's covariance
+    (:func:`noise_draws`), their masks reading the data's noise statistics. The replicas'
+    mean A_rep contains the kernel's and the noise's bias together; :func:`extract` takes one
+    more step of its fixed point with it, A <- A A_raw / A_rep, nu <- nu_raw - (nu_rep - 1/2).
+    Their standard deviation is the extraction's spread under that noise, with what the
+    sandwich's linearisation leaves out. Replicas with fewer than 3 used points are not
+    counted (``n_failed``)."""
+    model, data, kept_used, notes = _model_tables(tables, used, law, params, A, opts)
+    if not model:
+        return {"applied": False, "notes": notes | {"all": "no table the model solves"}}
+    n = opts.noise_replicas
+    rng = np.random.default_rng(opts.replica_seed)
+    draws = [noise_draws(t, rng, n) for t in data]
+    amplitudes, exponents = [], []
+    for k in range(n):
+        replicas = []
+        for m, t, (dg, dmu, dp) in zip(model, data, draws, strict=True):
+            prof = copy.copy(m.profile)
+            prof.values = dict(prof.values, g=prof.values["g"] + dg[k],
+                               mu=prof.values["mu"] + dmu[k], p=prof.values["p"] + dp[k])
+            replicas.append(t.with_values(prof))
+        sets = [point_set(t, law, params) for t in replicas]
+        rep_used = [masks(t, ps, law, params, opts)[0] == "ok"
+                    for t, ps in zip(replicas, sets, strict=True)]
+        if sum(int(u.sum()) for u in rep_used) < 3:
+            continue
+        a2 = float(_fit(replicas, sets, rep_used, False, np.array([A**2]),
+                        covariance=False)[0][0])
+        nu = float(_fit(replicas, sets, rep_used, True, np.array([max(a2, 1e-6), 0.5]),
+                        covariance=False)[0][1])
+        if a2 > 0:
+            amplitudes.append(math.sqrt(a2))
+            exponents.append(nu)
+    if len(amplitudes) < max(3, n // 2):
+        return {"applied": False, "notes": notes | {"all": (
+            f"{len(amplitudes)} of {n} noisy replicas had 3 or more used points")}}
+    amplitudes, exponents = np.array(amplitudes), np.array(exponents)
+    return {"applied": True, "A": A, "A_replicas_mean": float(amplitudes.mean()),
+            "A_replicas_sd": float(amplitudes.std(ddof=1)),
+            "nu_replicas_mean": float(exponents.mean()),
+            "nu_replicas_sd": float(exponents.std(ddof=1)),
+            "n_replicas": int(amplitudes.size), "n_failed": n - int(amplitudes.size),
+            "seed": opts.replica_seed, "notes": notes,
+            "method": "the whole extraction (masks, weights, fits) on noisy copies of the "
+                      "nonlocal model's tables, the noise with each data table's covariance "
+                      "(time blocks, else the kernel model)"}
 
 
 def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
@@ -549,6 +692,23 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     # bootstrap of the default campaign: spread 1.56 times the scaled error, 1.08 the unscaled)
     if bias["applied"]:
         theta = np.array([theta[0], nu_raw - bias["bias_nu"]])
+    noise = {"applied": False, "notes": {"all": "not asked" if opts.noise_replicas <= 0 else
+                                         "no kernel-bias correction to refine"}}
+    var_A_sandwich, nu_stat_sandwich = var_A, nu_stat
+    if bias["applied"] and opts.noise_replicas > 0:
+        noise = noise_bias(tables, used, law, params, A, opts)
+    if noise["applied"]:
+        # one more step of the fixed point with the noisy replicas' mean (noise_bias); the
+        # errors: the replicas' spread where it exceeds the sandwich's, and their mean's own
+        noise["relative_bias_A"] = noise["A_replicas_mean"] / A_raw - 1.0
+        A = A * A_raw / noise["A_replicas_mean"]
+        theta = np.array([theta[0], nu_raw - (noise["nu_replicas_mean"] - 0.5)])
+        root_n = math.sqrt(noise["n_replicas"])
+        var_A = (max(var_A, noise["A_replicas_sd"] ** 2)
+                 + (noise["A_replicas_sd"] / root_n) ** 2)
+        nu_stat = math.hypot(max(nu_stat, noise["nu_replicas_sd"]),
+                             noise["nu_replicas_sd"] / root_n)
+        nu_err = math.sqrt(nu_stat**2 + nu_law_var)
     xi_used = xi_table.loc[xi_table["used"] == 1]
     widths = np.concatenate([np.full(u.sum(), t.profile.width) for t, u in zip(tables, used,
                                                                                 strict=True)])
@@ -558,9 +718,11 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         "error": math.sqrt(var_A + law_var),
         "error_statistical": math.sqrt(var_A),
         "error_from_local_law": math.sqrt(law_var),
+        "error_statistical_sandwich": math.sqrt(var_A_sandwich),
         "error_statistical_kernel": math.sqrt(var_A_kernel),
         "value_uncorrected": A_raw,
         "kernel_bias": bias,
+        "noise_bias": noise,
         "noise_covariance": {t.profile.name: ("blocks" if t.block_dev is not None else "kernel")
                              for t in tables},
         "n_points": n_used,
@@ -572,7 +734,10 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
                    "over the used points; lap g from local weighted quadratic fits over "
                    f"{opts.window:g} kernel widths; sandwich variance with the covariance of "
                    "the tables' time blocks (where they have them; noise_covariance) or "
-                   "kernel-correlated bins (exp(-dx^2/4w^2)); local-law errors propagated"),
+                   "kernel-correlated bins (exp(-dx^2/4w^2)); local-law errors propagated; "
+                   "corrected for the kernel's bias (kernel_bias) and the noise's "
+                   "(noise_bias: the extraction re-run on noisy copies of the model's tables, "
+                   "whose spread bounds the error from below)"),
         "masks": {"wall_margin_kernel_widths": opts.wall_margin, "significance_z": opts.z,
                   "window_kernel_widths": opts.window},
         "xi_over_kernel_width_median": xi_over_w,
@@ -588,8 +753,15 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             f"the kernel-bias correction did not converge in {bias['iterations']} steps (last "
             f"step {bias['A_model'] / A_raw - 1.0:+.2%} from the measured A): A_direct is its "
             "last iterate")
+    if noise["applied"] and abs(noise["relative_bias_A"]) > NOISE_BIAS_FLAG:
+        result["noise_bias_flag"] = (
+            f"the noise biases the direct A by {noise['relative_bias_A']:+.1%} (noisy replicas "
+            "of the model's tables): the correction rests on the tables' declared errors")
+    elif bias["applied"] and opts.noise_replicas > 0 and not noise["applied"]:
+        result["noise_bias_flag"] = ("the noise's bias of the direct A is not measured: "
+                                     + "; ".join(noise["notes"].values()))
     nu = {"value": float(theta[1]), "value_uncorrected": nu_raw, "error": nu_err,
-          "error_statistical": nu_stat,
+          "error_statistical": nu_stat, "error_statistical_sandwich": nu_stat_sandwich,
           "error_from_local_law": math.sqrt(nu_law_var),
           "interval_2sigma": [float(theta[1] - 2 * nu_err), float(theta[1] + 2 * nu_err)],
           "prefactor_C": math.sqrt(max(theta[0], 0.0)),

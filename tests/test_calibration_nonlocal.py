@@ -5,6 +5,7 @@ smoothed by the Gaussian kernel and given kernel-correlated noise
 flagged."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -72,13 +73,14 @@ def test_mixed_geometries_recover_mu_s_b_and_A_by_both_methods(tmp_path):
 
 def test_noise_free_direct_extraction_is_exact_for_a_narrow_kernel(tmp_path):
     """With w = 0.05 d the kernel bias vanishes: the direct method returns A and nu = 1/2 of
-    the solver to 0.2 %, which validates lap g in polar and Cartesian coordinates."""
+    the solver to 0.2 %, which validates lap g in polar and Cartesian coordinates. (No noisy
+    replicas: these tables have none of the noise their errors declare.)"""
     paths = tables(tmp_path, None, cases=(ANNULAR, GRAVITY), width=0.05, spacing=0.05)
     profiles = [read_field_profile(p) for p in paths]
     from continuum.xi_direct import DirectOptions
 
     out, _ = extract(profiles, "linear", {"mu_s": 0.31, "b": 0.9},
-                     opts=DirectOptions(z=0.0, z_lap=0.0))
+                     opts=DirectOptions(z=0.0, z_lap=0.0, noise_replicas=0))
     assert out["A"]["value"] == pytest.approx(TRUE["A"], rel=2e-3)
     assert out["nu"]["value"] == pytest.approx(0.5, abs=5e-3)
 
@@ -90,18 +92,19 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
 
     Binomial numbers for X inside of 40: an exact 95 % interval gives X >= 33 with probability
     0.9993 (X >= 35: 0.986); an interval that covers 85 % passes X >= 33 with 0.76, one that
-    covers 80 % with 0.44. Required: X >= 33 for both. The direct A is corrected for its kernel
-    bias (+2.5 % at w = 0.5 d, about one of its standard errors; xi_direct.kernel_bias): its
-    mean over the seeds must be closer to the truth than the uncorrected one's.
-    Measured on these seeds (100 .. 139): inverse 34/40 (the n_eff/n curvature interval it
-    replaces: also 34/40; over 142 seeds 91.5 %, the sandwich errors 3 % larger, 92 %), direct
-    36/40 corrected, 33/40 uncorrected (over 160 seeds 140 and 127: 87.5 % and 79 %; mean A
-    0.5442 and 0.5586, true 0.55; what is left is a -1 % bias from noise and a spread 1.12 times
-    the error). What is left of the inverse fit's under-coverage (its spread is 1.1 times its
-    error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
+    covers 80 % with 0.44. Required: X >= 33 for the inverse fit and for nu, X >= 35 for the
+    direct A. The direct A is corrected for the kernel's bias (+2.5 % at w = 0.5 d,
+    xi_direct.kernel_bias) and for the noise's (-1 %, 0.7 of its standard error:
+    xi_direct.noise_bias); its mean over the seeds must lie within 0.4 of its mean standard
+    error of the truth, and closer than the value as read. Measured on these seeds
+    (100 .. 139): inverse 36/40 (over 142 seeds 91.5 %); direct 40/40 (over 80 seeds 79, mean
+    A 0.5513; with the kernel correction alone 67 of 80, mean 0.5442, 0.7 standard errors
+    low); nu 35/40 (over 80 seeds 74, its errors the replicas' spread; the sandwich's, 0.56 of
+    it, would cover 58). What is left of the inverse fit's under-coverage (its spread is 1.1
+    times its error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
-    inside = {"direct": 0, "inverse": 0}
-    corrected, uncorrected = [], []
+    inside = {"direct": 0, "inverse": 0, "nu": 0}
+    corrected, uncorrected, errors = [], [], []
     seeds = 40
     for seed in range(seeds):
         rng = np.random.default_rng(100 + seed)
@@ -111,11 +114,15 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
         inside["inverse"] += abs(fit["value"] - TRUE["A"]) < 2 * fit["error"]
         direct, _ = extract(profiles, "linear", params)
         inside["direct"] += abs(direct["A"]["value"] - TRUE["A"]) < 2 * direct["A"]["error"]
+        inside["nu"] += abs(direct["nu"]["value"] - 0.5) < 2 * direct["nu"]["error"]
         corrected.append(direct["A"]["value"])
         uncorrected.append(direct["A"]["value_uncorrected"])
+        errors.append(direct["A"]["error"])
     print("2-sigma coverage over", seeds, "seeds:", inside, "mean direct A corrected",
           np.mean(corrected), "uncorrected", np.mean(uncorrected))
-    assert inside["inverse"] >= 33 and inside["direct"] >= 33, inside
+    assert inside["inverse"] >= 33 and inside["nu"] >= 33, inside
+    assert inside["direct"] >= 35, inside
+    assert abs(np.mean(corrected) - TRUE["A"]) < 0.4 * np.mean(errors)
     assert abs(np.mean(corrected) - TRUE["A"]) < abs(np.mean(uncorrected) - TRUE["A"])
 
 
@@ -207,7 +214,10 @@ def test_kernel_width_bias(tmp_path):
     profiles with the same kernel) stays within 1 %; the direct extraction is biased high,
     growing with w, and its correction (the bias the extraction shows on the model's own
     noise-free tables, xi_direct.kernel_bias) takes A back within 0.2 % and nu to 1/2 within
-    0.005 (benchmarks/calibration_kernel_bias.py prints the table: 0.5500, 0.5500, 0.5502)."""
+    0.005 (benchmarks/calibration_kernel_bias.py prints the table: 0.5500, 0.5500, 0.5502).
+    No noisy replicas (xi_direct.noise_bias): these tables have none of their errors' noise."""
+    from continuum.xi_direct import DirectOptions
+
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     direct_bias = []
     for width in (0.5, 1.0, 2.0):
@@ -215,7 +225,7 @@ def test_kernel_width_bias(tmp_path):
         profiles = [read_field_profile(p) for p in paths]
         inverse = fit_inverse(profiles, "linear", params)
         assert inverse["value"] == pytest.approx(TRUE["A"], rel=0.01), width
-        direct, _ = extract(profiles, "linear", params)
+        direct, _ = extract(profiles, "linear", params, opts=DirectOptions(noise_replicas=0))
         direct_bias.append(direct["A"]["value_uncorrected"] / TRUE["A"] - 1)
         assert direct["A"]["value"] == pytest.approx(TRUE["A"], rel=2e-3), width
         assert direct["nu"]["value"] == pytest.approx(0.5, abs=5e-3), width
@@ -353,6 +363,45 @@ def test_cli_both_methods_and_bad_option(tmp_path):
     bad = subprocess.run(cmd + ["--nonlocal-cases", "nope"], capture_output=True, text=True,
                          check=False)
     assert bad.returncode == 2 and "--nonlocal-cases 'nope'" in bad.stderr
+    bad = subprocess.run(cmd + ["--xi-noise-replicas", "-1"], capture_output=True, text=True,
+                         check=False)
+    assert bad.returncode == 2 and "--xi-noise-replicas" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_noise_replicas_carry_the_tables_covariance(tmp_path):
+    """xi_direct.noise_draws: the replicas' noise has the data table's covariance: with time
+    blocks, the blocks' covariance of the mean, with its correlation between g and mu (g =
+    gamma_dot / mu: anticorrelated); without, the kernel model's diag(err) R diag(err). 4000
+    draws: a covariance's relative sampling error is ~ sqrt(2 / 4000) = 2 %."""
+    from continuum.xi_direct import DirectOptions, noise_draws, prepare_table
+
+    rng = np.random.default_rng(11)
+    blocked = prepare_table(read_field_profile(tables(tmp_path / "b", rng, cases=(ANNULAR,),
+                                                      blocks=12)[0]), DirectOptions())
+    plain = prepare_table(read_field_profile(tables(tmp_path / "k", rng, cases=(ANNULAR,))[0]),
+                          DirectOptions())
+    dg, dmu, dp = noise_draws(blocked, np.random.default_rng(0), 4000)
+    bg, bmu, _ = blocked.block_dev
+    nb = bg.shape[0]
+    k = int(np.argmax(blocked.profile.errors["g"] * (blocked.base_reason == "")))
+    j = k + 2
+    expected = {"var g": bg[:, k] @ bg[:, k] / (nb * (nb - 1)),
+                "cov g(k) g(k+2)": bg[:, k] @ bg[:, j] / (nb * (nb - 1)),
+                "cov g mu": bg[:, k] @ bmu[:, k] / (nb * (nb - 1))}
+    got = {"var g": np.mean(dg[:, k] ** 2), "cov g(k) g(k+2)": np.mean(dg[:, k] * dg[:, j]),
+           "cov g mu": np.mean(dg[:, k] * dmu[:, k])}
+    scale = math.sqrt(expected["var g"] * bmu[:, k] @ bmu[:, k] / (nb * (nb - 1)))
+    assert expected["cov g mu"] < -0.3 * scale  # the blocks hold g's anticorrelation with mu
+    for name in expected:
+        assert got[name] == pytest.approx(expected[name], abs=0.08 * scale if "mu" in name
+                                          else 0.08 * expected["var g"]), name
+    kg, _, kp = noise_draws(plain, np.random.default_rng(1), 4000)
+    i = int(np.argmax(plain.profile.errors["g"] * (plain.base_reason == "")))
+    assert np.mean(kg[:, i] ** 2) == pytest.approx(plain.cov_g[i, i], rel=0.08)
+    assert np.mean(kg[:, i] * kg[:, i + 1]) == pytest.approx(plain.cov_g[i, i + 1], rel=0.08)
+    assert abs(np.mean(kg[:, i] * kp[:, i])) < 0.06 * math.sqrt(plain.cov_g[i, i]
+                                                                * plain.cov_p[i, i])
 
 
 def test_direct_masks_take_the_point_errors_from_the_blocks(tmp_path):

@@ -46,6 +46,7 @@ def test_calibrate_defaults_are_the_library_defaults():
         "xi_window": (direct["window"], "DirectOptions.window"),
         "xi_wall_margin": (direct["wall_margin"], "DirectOptions.wall_margin"),
         "xi_significance": (direct["z"], "DirectOptions.z"),
+        "xi_noise_replicas": (direct["noise_replicas"], "DirectOptions.noise_replicas"),
         "A_bounds": (inverse["A_bounds"], "InverseOptions.A_bounds"),
         "rate_floor": (inverse["rate_floor"], "InverseOptions.rate_floor"),
         "inverse_drive": (inverse["drive"], "InverseOptions.drive"),

@@ -168,6 +168,7 @@ def calibration_args():
         ("rate_floor", "--rate-floor"),
         ("inverse_drive", "--inverse-drive"),
         ("bootstrap", "--bootstrap"),
+        ("xi_noise_replicas", "--xi-noise-replicas"),
     ):
         if key in CALIBRATION:
             args.append(f"{option} {CALIBRATION[key]}")

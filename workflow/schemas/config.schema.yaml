@@ -264,6 +264,14 @@ properties:
           direct extraction: correct A and nu for the kernel's bias, measured by the same
           extraction on the nonlocal model's own noise-free tables at each table's kernel
           width (false: --no-xi-kernel-correction)
+      xi_noise_replicas:
+        type: integer
+        minimum: 0
+        default: 32
+        description: >-
+          direct extraction: noisy copies of the model's tables (noise with each table's own
+          covariance) on which the whole extraction is re-run: the noise's bias of A and nu
+          and the extraction's spread (0: none; --xi-noise-replicas)
       kinematic_g:
         type: boolean
         default: true

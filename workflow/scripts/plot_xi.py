@@ -45,8 +45,10 @@ def plot(calibration_path, out_path) -> None:
     direct = calibration.get("A_direct")
     corrected = isinstance(direct, dict) and (direct.get("kernel_bias") or {}).get("applied")
     if isinstance(direct, dict):
-        amplitudes.append(("direct, kernel-bias corrected" if corrected else "direct",
-                           direct["value"], direct.get("error")))
+        noise = (direct.get("noise_bias") or {}).get("applied")
+        label = ("direct" if not corrected else "direct, kernel- and noise-bias corrected"
+                 if noise else "direct, kernel-bias corrected")
+        amplitudes.append((label, direct["value"], direct.get("error")))
     if isinstance(calibration.get("A_inverse"), dict):
         amplitudes.append(("inverse", calibration["A_inverse"]["value"],
                            calibration["A_inverse"].get("error")))
