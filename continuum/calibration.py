@@ -60,6 +60,7 @@ from continuum.options import (
 )
 from continuum.wall_layers import WallLayerError, fit_wall_layer, rognon_scaling
 from continuum.xi_direct import (
+    MIN_BLOCKS,
     DirectExtractionError,
     DirectOptions,
     extract,
@@ -133,6 +134,10 @@ class BulkPoint:
     n_eff: float  # independent samples among them (kernel correlation, see correlated_bins)
     range: tuple[float, float]  # coordinate of the first and last bulk bin
     operating_point: tuple  # loading that distinguishes runs (pressure, drive, gap)
+    # where the errors come from: "blocks" (the time blocks' bulk means) or "n_eff" (the bins'
+    # errors over the independent bins); the blocks counted (0 for n_eff)
+    error_source: str = "n_eff"
+    n_blocks: int = 0
 
 
 def independent_bins(n_bins: int, span: float, kernel_width: float | None) -> float:
@@ -158,13 +163,33 @@ def _mean_and_error(values: np.ndarray, errors: np.ndarray | None, n_eff: float)
     return mean, err
 
 
+def block_bulk_errors(blocks: dict[str, np.ndarray] | None, bins: np.ndarray
+                      ) -> tuple[float, float, int] | None:
+    """(mu_err, I_err, nb) of the bulk means over ``bins`` from the table's time blocks: each
+    block's mean of mu and of I over the bulk bins, their standard deviation over the nb
+    blocks / sqrt(nb). The blocks hold the noise's real correlation along the profile, which
+    the kernel's n_eff understates when the grains' fluctuations are correlated over more than
+    the kernel (docs/calibration.md, "Real DEM noise is correlated beyond the kernel"). None
+    without blocks of both fields, with fewer than MIN_BLOCKS, or a non-finite value there."""
+    if not blocks or "mu" not in blocks or "I" not in blocks:
+        return None
+    mu, inertial = blocks["mu"][:, bins], blocks["I"][:, bins]
+    nb = mu.shape[0]
+    if nb < MIN_BLOCKS or not (np.isfinite(mu).all() and np.isfinite(inertial).all()):
+        return None
+    root = math.sqrt(nb)
+    return (float(np.std(mu.mean(axis=1), ddof=1)) / root,
+            float(np.std(inertial.mean(axis=1), ddof=1)) / root, nb)
+
+
 def bulk_point(path: str | Path, wall_margin: float = BULK_WALL_MARGIN) -> BulkPoint:
     """The bulk mean (I, mu) of one homogeneous plane-shear field table.
 
     Walls are at coordinate 0 and H; H is ``geometry_measured.H`` of the metadata,
     else the case's ``domain.H``. ``wall_margin`` is in grain diameters (``material.d`` of the
-    case, default 1 = the DEM's reduced unit). Standard errors come from the ``mu_err``/``I_err``
-    columns if present, else from the scatter over the bulk bins; both are divided by the
+    case, default 1 = the DEM's reduced unit). Standard errors come from the table's time
+    blocks where it has them (:func:`block_bulk_errors`), else from the ``mu_err``/``I_err``
+    columns if present, else from the scatter over the bulk bins, these two divided by the
     number of independent bins (:func:`independent_bins`).
     """
     path = Path(path)
@@ -205,11 +230,21 @@ def bulk_point(path: str | Path, wall_margin: float = BULK_WALL_MARGIN) -> BulkP
     inertial, inertial_err = _mean_and_error(
         rows["I"].to_numpy(float), rows["I_err"].to_numpy(float) if "I_err" in rows else None,
         n_eff)
+    try:
+        from_blocks = block_bulk_errors(read_block_values(path, meta, coord, y),
+                                        rows.index.to_numpy())
+    except FieldTableError as exc:
+        raise CalibrationError(str(exc)) from None
+    source, n_blocks = "n_eff", 0
+    if from_blocks is not None:
+        mu_err, inertial_err, n_blocks = from_blocks
+        source = "blocks"
     loading = case["loading"]
     operating = (loading.get("pressure"), loading.get("wall_velocity"),
                  loading.get("shear_stress"), float(gap))
     return BulkPoint(case["name"], str(path), inertial, inertial_err, mu, mu_err, len(rows),
-                     n_eff, (float(y_bulk.min()), float(y_bulk.max())), operating)
+                     n_eff, (float(y_bulk.min()), float(y_bulk.max())), operating, source,
+                     n_blocks)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -193,3 +193,46 @@ def test_cli_writes_json_and_fails_cleanly(tmp_path):
     bad = subprocess.run(cmd[:-1] + ["q=1"], capture_output=True, text=True, check=False)
     assert bad.returncode != 0
     assert "unknown key 'q'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_block_errors_hold_noise_correlated_beyond_the_kernel(tmp_path):
+    """Plane-shear tables made from 20 time blocks whose noise is correlated over 3 kernel
+    widths (as the DEM's is: docs/calibration.md, "Real DEM noise is correlated beyond the
+    kernel"): the bulk points' errors from the blocks (calibration.block_bulk_errors) give mu_s
+    and b errors that match their spread over 40 seeds (measured ratio 0.92, 1-sigma coverage
+    0.75), while the kernel's n_eff understates them (ratio 1.5, coverage 0.47: the blocks
+    removed from the JSON)."""
+    from continuum.calibration import fit_local_law
+    from continuum.calibration_synthetic import Noise, write_synthetic
+
+    true = {"mu_s": 0.31, "b": 0.9}
+    material = {**true, "A": 0.55, "phi": 0.8}
+    cases = [{"name": f"plane{k}", "geometry": "plane_shear", "domain": {"H": 20},
+              "loading": {"pressure": 1.0, "wall_velocity": v}, "material": material}
+             for k, v in enumerate((0.1, 0.4, 1.0, 2.0, 4.0))]
+    fits = {"blocks": [], "n_eff": []}
+    for seed in range(40):
+        rng = np.random.default_rng(500 + seed)
+        paths = [write_synthetic(c, tmp_path / str(seed), 0.5, rng, Noise().scaled(0.5),
+                                 blocks=20, noise_width=1.5) for c in cases]
+        points = [bulk_point(p) for p in paths]
+        assert {(p.error_source, p.n_blocks) for p in points} == {("blocks", 20)}
+        fits["blocks"].append(fit_local_law(points, "linear"))
+        for p in paths:
+            meta = json.loads(p.with_suffix(".json").read_text())
+            del meta["coarse_graining"]["block_values"]
+            p.with_suffix(".json").write_text(json.dumps(meta))
+        points = [bulk_point(p) for p in paths]
+        assert {p.error_source for p in points} == {"n_eff"}
+        fits["n_eff"].append(fit_local_law(points, "linear"))
+    ratio, inside = {}, {}
+    for kind, runs_fits in fits.items():
+        for key in true:
+            values = np.array([f["params"][key] for f in runs_fits])
+            errors = np.array([f["errors"][key] for f in runs_fits])
+            ratio[kind, key] = np.std(values, ddof=1) / np.sqrt(np.mean(errors**2))
+            inside[kind, key] = np.mean(np.abs(values - true[key]) < errors)
+    print("spread / error:", ratio, "1-sigma coverage:", inside)
+    for key in true:
+        assert 0.75 < ratio["blocks", key] < 1.3 and 0.55 < inside["blocks", key] < 0.85, key
+        assert ratio["n_eff", key] > 1.3, key
