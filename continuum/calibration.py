@@ -182,6 +182,30 @@ def block_bulk_errors(blocks: dict[str, np.ndarray] | None, bins: np.ndarray
             float(np.std(inertial.mean(axis=1), ddof=1)) / root, nb)
 
 
+def held_covariance(out: dict) -> dict | None:
+    """The joint covariance of the law's fitted parameters and A in a calibration ``out``: the
+    parameters that the per-run wall fluidity holds. Sigma_l of the law's fit;
+    cov(theta_l, A) = Sigma_l a and var(A) = sigma_stat^2 + a^T Sigma_l a, a = dA/dtheta_l and
+    sigma_stat A's statistical error from the method that gave A (``dA_dlaw``,
+    ``error_statistical``); A fixed: the law's alone. None without a fitted law."""
+    cov = out.get("covariance") or {}
+    names = list(cov.get("params", []))
+    if not names:
+        return None
+    sigma = np.asarray(cov["matrix"], float).reshape(len(names), len(names))
+    method = out.get("A_method")
+    source = out.get(f"A_{method}") if method in ("direct", "inverse") else None
+    if not isinstance(source, dict) or not math.isfinite(source.get("error_statistical",
+                                                                     math.nan)):
+        return {"params": names, "matrix": sigma.tolist()}
+    a = np.array([float(source.get("dA_dlaw", {}).get(n, 0.0)) for n in names])
+    cross = sigma @ a
+    joint = np.zeros((len(names) + 1, len(names) + 1))
+    joint[:-1, :-1], joint[:-1, -1], joint[-1, :-1] = sigma, cross, cross
+    joint[-1, -1] = source["error_statistical"] ** 2 + float(a @ sigma @ a)
+    return {"params": [*names, "A"], "matrix": joint.tolist()}
+
+
 def bulk_point(path: str | Path, wall_margin: float = BULK_WALL_MARGIN) -> BulkPoint:
     """The bulk mean (I, mu) of one homogeneous plane-shear field table.
 
@@ -743,8 +767,10 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
                     walls[b] = {"value": joint[key], "error": err}
                 source = "joint inverse fit (--fit-wall-fluidity)"
             else:
-                walls = fit_wall_fluidity(profile, law, params, boundaries, inverse_options)
-                source = "per-run inverse fit, law and A held at the calibrated values"
+                walls = fit_wall_fluidity(profile, law, params, boundaries, inverse_options,
+                                          held_covariance(out))
+                source = ("per-run inverse fit, law and A held at the calibrated values "
+                          "(their errors propagated)")
         except (InverseFitError, FieldTableError) as exc:
             section["wall_fluidity"][name] = {"error": str(exc)}
             continue
@@ -766,6 +792,8 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
         for b in boundaries:
             w = walls[b]
             entry[b] = {"g_w": w["value"], "g_w_err": w["error"],
+                        "g_w_err_statistical": w.get("error_statistical"),
+                        "g_w_err_from_held": w.get("error_from_held"),
                         "g_w_err_kernel": w.get("error_kernel"),
                         "ratio": w["value"] / g_loc if g_loc > 0 else None,
                         "ratio_err": (w["error"] / g_loc if g_loc > 0 and w["error"] is not None

@@ -649,6 +649,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     var_A_kernel = float(_sandwich(theta, tables, sets, used, False, "kernel")[0, 0]) / (4 * a2)
     theta, cov_nu = _fit(tables, sets, used, True, np.array([a2, 0.5]))
     law_var = nu_law_var = 0.0
+    dA_dlaw: dict[str, float] = {}
     if param_cov and param_cov.get("params"):
         # the local law's errors: numerical dA/dtheta_l and dnu/dtheta_l of the re-fits (the
         # used points held), propagated with the law's covariance
@@ -667,6 +668,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             grad.append((vals[0] - vals[1]) / (2 * h))
             grad_nu.append((nus[0] - nus[1]) / (2 * h))
         grad, grad_nu = np.array(grad), np.array(grad_nu)
+        dA_dlaw = {name: float(g) for name, g in zip(names, grad, strict=True)}
         law_var = float(grad @ cov @ grad)
         nu_law_var = float(grad_nu @ cov @ grad_nu)
     nu_stat = math.sqrt(max(cov_nu[1, 1], 0.0))
@@ -718,6 +720,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         "error": math.sqrt(var_A + law_var),
         "error_statistical": math.sqrt(var_A),
         "error_from_local_law": math.sqrt(law_var),
+        "dA_dlaw": dA_dlaw,
         "error_statistical_sandwich": math.sqrt(var_A_sandwich),
         "error_statistical_kernel": math.sqrt(var_A_kernel),
         "value_uncorrected": A_raw,

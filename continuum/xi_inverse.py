@@ -457,17 +457,12 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         gauss_newton, cov, error, error_kernel = None, None, math.inf, math.inf
     law_var = 0.0
     law_fixed = [n for n in (param_cov or {}).get("params", []) if n not in free]
+    grads = np.zeros(0)
     if law_fixed and gauss_newton is not None:
         names = param_cov["params"]
         cov_l = np.asarray(param_cov["matrix"], float)
         sel = [names.index(n) for n in law_fixed]
-        grads = []
-        for n in law_fixed:
-            step = 1e-4 * max(abs(params[n]), 1e-3)
-            shifted = Problem(cases, law, dict(start, **{n: params[n] + step}), free, opts)
-            j_l = (shifted.residuals(theta) - r0) / step
-            grads.append(-float((gauss_newton @ (J.T @ j_l))[0]))
-        grads = np.array(grads)
+        grads = held_gradients(problem, start, law_fixed, theta, r0, J_all)[:, 0]
         law_var = float(grads @ cov_l[np.ix_(sel, sel)] @ grads)
     total = math.sqrt(error**2 + law_var) if math.isfinite(error) else math.inf
     minima = [float(grid[i]) for i in range(1, grid.size - 1)
@@ -479,6 +474,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "error_statistical": error,
         "error_curvature": error_curvature,
         "error_from_local_law": math.sqrt(law_var),
+        "dA_dlaw": {n: float(g) for n, g in zip(law_fixed, grads, strict=False)},
         "error_statistical_kernel": error_kernel,
         "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C per case the "
                          "empirical covariance of its time blocks where the table has them "
@@ -529,9 +525,29 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     return out
 
 
+def held_gradients(problem: Problem, params: dict, names: list[str], theta: np.ndarray,
+                   r0: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """d theta / d q for each held parameter q of ``names`` (rows; columns those of J): the
+    implicit derivative of the least-squares solution of ``problem`` at theta (residuals r0),
+    -(J^T J)^-1 J^T dr/dq, dr/dq by a forward difference of the residuals with q moved in
+    ``params``. J: the Jacobian of every fitted column, the drives' too where they are fitted
+    (drive "fitted"), so that the derivative is the fit's total one: a drive refitted with q
+    moves g_w or A as much as q itself does (at fixed drives g_w's dependence on A is several
+    times smaller)."""
+    gauss_newton = np.linalg.pinv(J.T @ J)
+    rows = []
+    for name in names:
+        step = 1e-4 * max(abs(params[name]), 1e-3)
+        shifted = Problem(problem.cases, problem.law, dict(params, **{name: params[name] + step}),
+                          problem.free, problem.opts)
+        rows.append(-(gauss_newton @ (J.T @ ((shifted.residuals(theta) - r0) / step))))
+    return np.array(rows).reshape(len(names), J.shape[1])
+
+
 def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
                       boundaries: tuple[str, ...] | None = None,
-                      opts: InverseOptions = InverseOptions()) -> dict:
+                      opts: InverseOptions = InverseOptions(),
+                      held_cov: dict | None = None) -> dict:
     """The NGF reading of one run's wall layers: the wall fluidity g_w (``fluidity_bc:
     {<boundary>: {value: g_w}}``) at each of ``boundaries`` (default: all of the geometry's)
     that makes the steady solver's profiles fit this run's, with the law and A held at
@@ -540,10 +556,16 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     (:func:`sandwich`: C the empirical covariance of the table's time blocks where it has
     them, else the residuals' kernel correlation, module docstring).
 
-    Returns {boundary: {"value", "error", "error_kernel" (the kernel model's C), "at_bound"}},
-    ``objective_min``, ``n_bins``, ``A`` (held), ``rate_floor``, ``noise_correlation`` (which C:
-    the table's time blocks where it has them). Raises InverseFitError when the case has too
-    few bins or an unknown boundary is named.
+    ``held_cov``: {"params": [names], "matrix": covariance} of the held parameters (the law's
+    and A, jointly: A's error depends on the law's), propagated into g_w's error by the
+    implicit derivative of the fit (:func:`held_gradients`): g_w moves with A and mu_s much
+    more than its statistical error (default campaign: up to 5 times, block bootstrap).
+
+    Returns {boundary: {"value", "error" (statistical and held in quadrature),
+    "error_statistical", "error_from_held", "error_kernel" (the kernel model's C, statistical),
+    "at_bound"}}, ``objective_min``, ``n_bins``, ``A`` (held), ``held`` (the propagated names),
+    ``rate_floor``, ``noise_correlation`` (which C: the table's time blocks where it has them).
+    Raises InverseFitError when the case has too few bins or an unknown boundary is named.
     """
     if "A" not in params:
         raise InverseFitError("fit_wall_fluidity needs A among the parameters (held fixed)")
@@ -569,15 +591,30 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
         kernel = np.sqrt(np.maximum(np.diag(sandwich(jac, [data], "kernel"))[:len(free)], 0.0))
     except np.linalg.LinAlgError:
         errors = kernel = np.full(len(free), math.inf)
+    held = [n for n in (held_cov or {}).get("params", []) if n in params]
+    held_var = np.zeros(len(free))
+    if held and np.all(np.isfinite(errors)):
+        names_h = held_cov["params"]
+        sel = [names_h.index(n) for n in held]
+        cov_h = np.asarray(held_cov["matrix"], float)[np.ix_(sel, sel)]
+        try:
+            G = held_gradients(problem, params, held, theta, problem.residuals(theta),
+                               jac)[:, :len(free)]
+            held_var = np.einsum("hi,hk,ki->i", G, cov_h, G)
+        except np.linalg.LinAlgError:
+            held_var = np.full(len(free), math.inf)
     out: dict = {}
     for k, boundary in enumerate(boundaries):
         value = float(theta[k])
-        out[boundary] = {"value": value, "error": float(errors[k]),
+        out[boundary] = {"value": value,
+                         "error": float(math.sqrt(errors[k] ** 2 + max(held_var[k], 0.0))),
+                         "error_statistical": float(errors[k]),
+                         "error_from_held": float(math.sqrt(max(held_var[k], 0.0))),
                          "error_kernel": float(kernel[k]),
                          "at_bound": bool(value <= lower[k] * 1.0001 + 1e-12
                                           or value >= upper[k] * 0.9999)}
     out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
-                "A": float(params["A"]), "rate_floor": data.floor,
+                "A": float(params["A"]), "held": held, "rate_floor": data.floor,
                 "noise_correlation": data.correlation})
     if data.drive_key:
         out["drive_scale"] = data.drive_scale

@@ -503,3 +503,35 @@ def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_ke
     assert spread / rms_kernel > 1.1
     assert rms_kernel / rms_block < 0.85
     assert inside >= 34
+
+
+def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
+    """fit_wall_fluidity holds mu_s, b and A: their errors enter g_w's through the fit's
+    implicit derivative (xi_inverse.held_gradients, the drive refitted too). On a synthetic
+    plane-shear run with wall fluidities 0.3 the derivative matches re-fits at A +- 0.03 and
+    mu_s +- 0.003 (central differences), and error_from_held is sqrt(g^T Sigma g)."""
+    from continuum.xi_inverse import fit_wall_fluidity
+
+    plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
+    profile = read_field_profile(tables(tmp_path, np.random.default_rng(4), cases=(plane,))[0])
+    held = {"mu_s": TRUE["mu_s"], "b": TRUE["b"], "A": TRUE["A"]}
+    sigma = np.diag([0.004, 0.05, 0.04]) ** 2
+    fit = fit_wall_fluidity(profile, "linear", held,
+                            held_cov={"params": ["mu_s", "b", "A"], "matrix": sigma.tolist()})
+    assert fit["held"] == ["mu_s", "b", "A"]
+    gradient = {}
+    for name, step in (("mu_s", 0.003), ("b", 0.05), ("A", 0.03)):
+        up = fit_wall_fluidity(profile, "linear", dict(held, **{name: held[name] + step}))
+        down = fit_wall_fluidity(profile, "linear", dict(held, **{name: held[name] - step}))
+        gradient[name] = {b: (up[b]["value"] - down[b]["value"]) / (2 * step)
+                          for b in ("bottom", "top")}
+    for b in ("bottom", "top"):
+        g = np.array([gradient[n][b] for n in ("mu_s", "b", "A")])
+        # measured dg_w/d(mu_s, b, A) = (-0.99, 0, 0.031): g_w moves with mu_s one for one,
+        # and the held errors (0.0042) outweigh the statistical one (0.0026)
+        assert g[0] < -0.5 and fit[b]["error_from_held"] > fit[b]["error_statistical"], g
+        expected = math.sqrt(g @ sigma @ g)
+        assert fit[b]["error_from_held"] == pytest.approx(expected, rel=0.1), b
+        assert fit[b]["error"] == pytest.approx(math.hypot(fit[b]["error_statistical"],
+                                                           fit[b]["error_from_held"]))
+        assert fit[b]["value"] == pytest.approx(0.3, rel=0.15)
