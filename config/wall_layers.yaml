@@ -4,7 +4,7 @@
 # gap). In the default campaign's H = 20 d the layers (l ~ 2-6 d) fill the gap and gamma_dot_b,
 # gamma_dot_w/gamma_dot_b and l are degenerate; here the wall-layer fit of five of the six runs
 # is determined (not V = 0.5: its bulk rate is not resolved).
-# Expected wall clock on a 2-core machine (snakemake --cores 2): 22 - 30 minutes, nearly all DEM
+# Expected wall clock on a 2-core machine (snakemake --cores 2): ~25 minutes, nearly all DEM
 # (2026-12-22, clean clones: 29 min 43 s and 22 min 04 s with the set-up; V = 0.5 and 0.25,
 # 16 and 22 min on one core each, are the slowest pair). Steps = strain H/(V dt) + prepare_time/dt
 # (dt = 2.57e-4, 822 disks): 10 M for V = 0.25.

@@ -795,11 +795,17 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
                         "g_w_err_statistical": w.get("error_statistical"),
                         "g_w_err_from_held": w.get("error_from_held"),
                         "g_w_err_kernel": w.get("error_kernel"),
+                        "g_w_err_from_held_secant": w.get("error_from_held_secant"),
+                        "g_w_held_excursion": w.get("held_excursion"),
+                        "held_linear": w.get("held_linear"),
                         "ratio": w["value"] / g_loc if g_loc > 0 else None,
                         "ratio_err": (w["error"] / g_loc if g_loc > 0 and w["error"] is not None
                                       else None)}
+            notes = [w["note"]] if w.get("note") else []
             if w.get("at_bound"):
-                entry[b]["note"] = "g_w at a bound of its search: not determined"
+                notes.insert(0, "g_w at a bound of its search: not determined")
+            if notes:
+                entry[b]["note"] = "; ".join(notes)
         if not g_loc > 0:
             entry["note"] = (f"bulk mu = {mu_b:.4g} <= mu_s: g_loc = 0, no ratio g_w/g_loc")
         section["wall_fluidity"][name] = entry

@@ -561,10 +561,20 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     implicit derivative of the fit (:func:`held_gradients`): g_w moves with A and mu_s much
     more than its statistical error (default campaign: up to 5 times, block bootstrap).
 
+    The linearisation is checked (the default campaign's plane_V0.6 top wall jumps to another
+    branch of the fit at A - 2 sigma): g_w is re-fitted at the held parameters moved by +-2
+    sigma along the direction that moves it most, q +- 2 Sigma G / sqrt(G^T Sigma G) (G its
+    gradient), where the linear prediction is g_w +- 2 error_from_held. ``held_excursion``
+    holds the two re-fits, ``error_from_held_secant`` a quarter of their span; where the
+    secant differs from the tangent by more than half of it, or the re-fits are off-centre by
+    more than 2 tangents, ``held_linear`` is false, a ``note`` says so and the larger reading
+    enters ``error``.
+
     Returns {boundary: {"value", "error" (statistical and held in quadrature),
     "error_statistical", "error_from_held", "error_kernel" (the kernel model's C, statistical),
-    "at_bound"}}, ``objective_min``, ``n_bins``, ``A`` (held), ``held`` (the propagated names),
-    ``rate_floor``, ``noise_correlation`` (which C: the table's time blocks where it has them).
+    "at_bound", ["held_excursion", "error_from_held_secant", "held_linear", "note"]}},
+    ``objective_min``, ``n_bins``, ``A`` (held), ``held`` (the propagated names), ``rate_floor``,
+    ``noise_correlation`` (which C: the table's time blocks where it has them).
     Raises InverseFitError when the case has too few bins or an unknown boundary is named.
     """
     if "A" not in params:
@@ -575,16 +585,24 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     if unknown:
         raise InverseFitError(f"{profile.path}: boundary {unknown[0]!r} unknown for "
                               f"{profile.geometry} (boundaries: {', '.join(names)})")
-    data = prepare_case(profile, opts)
     free = [f"g_w:{profile.name}:{b}" for b in boundaries]
-    g = profile.values["g"][data.used]
-    x = profile.x[data.used]
-    start = [float(g[np.argmin(x)] if b == names[0] else g[np.argmax(x)]) for b in boundaries]
-    problem = Problem([data], law, dict(params), free, opts)
-    lower, upper = _bounds(free, params, law, opts, [data])
-    x0 = np.clip(np.maximum(start, 1e-6), lower + 1e-12, upper - 1e-12)
-    problem.initial_drive_scales()
-    theta, jac = problem.joint_fit(x0, lower, upper)  # with drive "fitted": the drive too
+
+    def fit(values: dict):
+        """The fit at held ``values``, from the same start every time: (problem, theta, J)."""
+        data = prepare_case(profile, opts)
+        g = profile.values["g"][data.used]
+        x = profile.x[data.used]
+        start = [float(g[np.argmin(x)] if b == names[0] else g[np.argmax(x)])
+                 for b in boundaries]
+        problem = Problem([data], law, dict(values), free, opts)
+        lower, upper = _bounds(free, values, law, opts, [data])
+        x0 = np.clip(np.maximum(start, 1e-6), lower + 1e-12, upper - 1e-12)
+        problem.initial_drive_scales()
+        theta, jac = problem.joint_fit(x0, lower, upper)  # with drive "fitted": the drive too
+        return problem, theta, jac, lower, upper
+
+    problem, theta, jac, lower, upper = fit(params)
+    data = problem.cases[0]
     try:
         cov = sandwich(jac, [data])  # marginal over the fitted drive
         errors = np.sqrt(np.maximum(np.diag(cov)[:len(free)], 0.0))
@@ -606,13 +624,45 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     out: dict = {}
     for k, boundary in enumerate(boundaries):
         value = float(theta[k])
+        tangent = math.sqrt(max(held_var[k], 0.0))
         out[boundary] = {"value": value,
-                         "error": float(math.sqrt(errors[k] ** 2 + max(held_var[k], 0.0))),
                          "error_statistical": float(errors[k]),
-                         "error_from_held": float(math.sqrt(max(held_var[k], 0.0))),
+                         "error_from_held": tangent,
                          "error_kernel": float(kernel[k]),
                          "at_bound": bool(value <= lower[k] * 1.0001 + 1e-12
                                           or value >= upper[k] * 0.9999)}
+        if held and math.isfinite(tangent) and tangent > 0:
+            # the linearisation checked: re-fits at the held parameters moved 2 sigma along the
+            # direction that moves this g_w most, q +- 2 Sigma G_k / sqrt(G_k^T Sigma G_k)
+            # (their linear prediction: g_w +- 2 tangent)
+            step = 2.0 * (cov_h @ G[:, k]) / tangent
+            ends = []
+            for sign in (1.0, -1.0):  # each held parameter kept positive (A, mu_s, b > 0)
+                shifted = dict(params) | {
+                    n: max(params[n] + sign * float(dq), 0.05 * abs(params[n]))
+                    for n, dq in zip(held, step, strict=True)}
+                try:
+                    ends.append(float(fit(shifted)[1][k]))
+                except (CaseError, InverseFitError, ValueError) as exc:
+                    out[boundary]["held_linear"] = None
+                    out[boundary]["note"] = f"linearity of the held errors not checked: {exc}"
+                    break
+            if len(ends) < 2:
+                out[boundary]["error"] = float(math.hypot(errors[k], tangent))
+                continue
+            secant = abs(ends[0] - ends[1]) / 4.0
+            linear = (abs(secant - tangent) <= 0.5 * tangent
+                      and abs(ends[0] + ends[1] - 2.0 * value) <= 2.0 * tangent)
+            out[boundary] |= {"held_excursion": ends, "error_from_held_secant": secant,
+                              "held_linear": bool(linear)}
+            if not linear:
+                out[boundary]["note"] = (
+                    f"g_w is not linear in the held parameters over their 2 sigma: re-fits give "
+                    f"{ends[1]:.4g} .. {ends[0]:.4g} around {value:.4g} (linear: +- "
+                    f"{2 * tangent:.2g}); its held error is the larger of the two readings, "
+                    "and a block bootstrap (--bootstrap) is the better interval")
+        held_error = max(tangent, out[boundary].get("error_from_held_secant", 0.0))
+        out[boundary]["error"] = float(math.sqrt(errors[k] ** 2 + held_error**2))
     out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
                 "A": float(params["A"]), "held": held, "rate_floor": data.floor,
                 "noise_correlation": data.correlation})

@@ -533,5 +533,34 @@ def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
         expected = math.sqrt(g @ sigma @ g)
         assert fit[b]["error_from_held"] == pytest.approx(expected, rel=0.1), b
         assert fit[b]["error"] == pytest.approx(math.hypot(fit[b]["error_statistical"],
-                                                           fit[b]["error_from_held"]))
+                                                           fit[b]["error_from_held"]), rel=0.01)
         assert fit[b]["value"] == pytest.approx(0.3, rel=0.15)
+        # the linearisation's check: re-fits 2 sigma along g_w's steepest held direction land
+        # at g_w +- 2 error_from_held (measured 0.3095 and 0.2927 at the bottom: secant 0.0042)
+        assert fit[b]["held_linear"] is True
+        assert fit[b]["error_from_held_secant"] == pytest.approx(fit[b]["error_from_held"],
+                                                                 rel=0.1)
+        low, high = sorted(fit[b]["held_excursion"])
+        assert low < fit[b]["value"] < high
+
+
+def test_wall_fluidity_flags_a_held_error_beyond_its_linear_range(tmp_path):
+    """With A held at 0.55 +- 0.2 (2 sigma reaches A = 0.15) g_w is far from linear in A: the
+    re-fits at -2 sigma give g_w = 0.54 where the tangent predicts 0.29 (measured: tangent
+    0.0074, secant 0.055). The check says so (held_linear false, a note) and the secant, not
+    the tangent, enters g_w's error."""
+    from continuum.xi_inverse import fit_wall_fluidity
+
+    plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
+    profile = read_field_profile(tables(tmp_path, np.random.default_rng(4), cases=(plane,))[0])
+    held = {"mu_s": TRUE["mu_s"], "b": TRUE["b"], "A": TRUE["A"]}
+    sigma = np.diag([0.004, 0.05, 0.2]) ** 2
+    fit = fit_wall_fluidity(profile, "linear", held,
+                            held_cov={"params": ["mu_s", "b", "A"], "matrix": sigma.tolist()})
+    for b in ("bottom", "top"):
+        w = fit[b]
+        assert w["held_linear"] is False and "not linear" in w["note"], w
+        assert w["error_from_held_secant"] > 3 * w["error_from_held"], w
+        assert w["error"] == pytest.approx(math.hypot(w["error_statistical"],
+                                                      w["error_from_held_secant"]))
+        assert max(w["held_excursion"]) > w["value"] + 4 * w["error_from_held"]
