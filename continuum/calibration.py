@@ -1076,6 +1076,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
           f"{calibration['chi2']:.3g}/{calibration['dof']}): {values}{extra} -> {args.out}")
     for flag in calibration.get("A_flags", []):
         print(f"calibrate: flag: {flag}")
+    for case, walls in calibration.get("wall_layers", {}).get("wall_fluidity", {}).items():
+        for wall, entry in walls.items():
+            if isinstance(entry, dict) and entry.get("held_linear") is False:
+                print(f"calibrate: flag: g_w of {case} at the {wall} wall: {entry['note']}")
     if "bootstrap" in calibration:
         boot = calibration["bootstrap"]
         print(f"calibrate: {boot['kind']} bootstrap ({boot['n_replicates']} replicates, "
