@@ -795,7 +795,7 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
                         "g_w_err_statistical": w.get("error_statistical"),
                         "g_w_err_from_held": w.get("error_from_held"),
                         "g_w_err_kernel": w.get("error_kernel"),
-                        "g_w_err_from_held_secant": w.get("error_from_held_secant"),
+                        "g_w_err_from_held_refit": w.get("error_from_held_refit"),
                         "g_w_held_excursion": w.get("held_excursion"),
                         "held_linear": w.get("held_linear"),
                         "ratio": w["value"] / g_loc if g_loc > 0 else None,

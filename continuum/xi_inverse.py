@@ -544,6 +544,20 @@ def held_gradients(problem: Problem, params: dict, names: list[str], theta: np.n
     return np.array(rows).reshape(len(names), J.shape[1])
 
 
+def held_linearity(value: float, ends: list[float], tangent: float) -> tuple[float, bool]:
+    """Whether a fitted value is linear in its held parameters over their 2 sigma.
+
+    ``ends``: the re-fits at the held parameters moved +-2 sigma along the direction that
+    moves the value most, where the linear prediction is value +- 2 ``tangent``. Each side's
+    half-excursion |end - value| / 2 is a one-sided reading of the held error. Returns (the
+    wider side's reading, linear): linear when both sides are within half a tangent of it, so
+    that a branch jump on one side, or a curvature that makes the interval lopsided (a quarter
+    of the span can still match the tangent), is caught.
+    """
+    sides = [abs(end - value) / 2.0 for end in ends]
+    return max(sides), all(abs(side - tangent) <= 0.5 * tangent for side in sides)
+
+
 def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
                       boundaries: tuple[str, ...] | None = None,
                       opts: InverseOptions = InverseOptions(),
@@ -565,14 +579,15 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
     branch of the fit at A - 2 sigma): g_w is re-fitted at the held parameters moved by +-2
     sigma along the direction that moves it most, q +- 2 Sigma G / sqrt(G^T Sigma G) (G its
     gradient), where the linear prediction is g_w +- 2 error_from_held. ``held_excursion``
-    holds the two re-fits, ``error_from_held_secant`` a quarter of their span; where the
-    secant differs from the tangent by more than half of it, or the re-fits are off-centre by
-    more than 2 tangents, ``held_linear`` is false, a ``note`` says so and the larger reading
-    enters ``error``.
+    holds the two re-fits (+2 sigma, -2 sigma); each side's half-excursion |g_w(q +- 2 sigma)
+    - g_w| / 2 is a one-sided reading of the held error, and ``error_from_held_refit`` the
+    larger of the two. Where either side is off the tangent by more than half of it (a branch
+    jump, or a curvature that makes the interval lopsided), ``held_linear`` is false, a
+    ``note`` says so and the larger of tangent and re-fit reading enters ``error``.
 
     Returns {boundary: {"value", "error" (statistical and held in quadrature),
     "error_statistical", "error_from_held", "error_kernel" (the kernel model's C, statistical),
-    "at_bound", ["held_excursion", "error_from_held_secant", "held_linear", "note"]}},
+    "at_bound", ["held_excursion", "error_from_held_refit", "held_linear", "note"]}},
     ``objective_min``, ``n_bins``, ``A`` (held), ``held`` (the propagated names), ``rate_floor``,
     ``noise_correlation`` (which C: the table's time blocks where it has them).
     Raises InverseFitError when the case has too few bins or an unknown boundary is named.
@@ -650,18 +665,17 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
             if len(ends) < 2:
                 out[boundary]["error"] = float(math.hypot(errors[k], tangent))
                 continue
-            secant = abs(ends[0] - ends[1]) / 4.0
-            linear = (abs(secant - tangent) <= 0.5 * tangent
-                      and abs(ends[0] + ends[1] - 2.0 * value) <= 2.0 * tangent)
-            out[boundary] |= {"held_excursion": ends, "error_from_held_secant": secant,
-                              "held_linear": bool(linear)}
+            refit, linear = held_linearity(value, ends, tangent)
+            out[boundary] |= {"held_excursion": ends, "error_from_held_refit": refit,
+                              "held_linear": linear}
             if not linear:
                 out[boundary]["note"] = (
                     f"g_w is not linear in the held parameters over their 2 sigma: re-fits give "
-                    f"{ends[1]:.4g} .. {ends[0]:.4g} around {value:.4g} (linear: +- "
-                    f"{2 * tangent:.2g}); its held error is the larger of the two readings, "
-                    "and a block bootstrap (--bootstrap) is the better interval")
-        held_error = max(tangent, out[boundary].get("error_from_held_secant", 0.0))
+                    f"{ends[0]:.4g} (+2 sigma) and {ends[1]:.4g} (-2 sigma) around {value:.4g} "
+                    f"(linear: +- {2 * tangent:.2g}); its held error is the wider side's, and a "
+                    "block bootstrap (--bootstrap) is the better interval")
+        held_error = (tangent if out[boundary].get("held_linear") is not False
+                      else max(tangent, out[boundary]["error_from_held_refit"]))
         out[boundary]["error"] = float(math.sqrt(errors[k] ** 2 + held_error**2))
     out.update({"objective_min": problem.objective(theta), "n_bins": int(data.used.sum()),
                 "A": float(params["A"]), "held": held, "rate_floor": data.floor,

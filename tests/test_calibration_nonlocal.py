@@ -536,10 +536,13 @@ def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
                                                            fit[b]["error_from_held"]), rel=0.01)
         assert fit[b]["value"] == pytest.approx(0.3, rel=0.15)
         # the linearisation's check: re-fits 2 sigma along g_w's steepest held direction land
-        # at g_w +- 2 error_from_held (measured 0.3095 and 0.2927 at the bottom: secant 0.0042)
+        # at g_w +- 2 error_from_held on each side (measured 0.3095 and 0.2927 at the bottom)
         assert fit[b]["held_linear"] is True
-        assert fit[b]["error_from_held_secant"] == pytest.approx(fit[b]["error_from_held"],
-                                                                 rel=0.1)
+        for end in fit[b]["held_excursion"]:
+            assert abs(end - fit[b]["value"]) / 2 == pytest.approx(fit[b]["error_from_held"],
+                                                                   rel=0.1), (b, end)
+        assert fit[b]["error_from_held_refit"] == pytest.approx(fit[b]["error_from_held"],
+                                                                rel=0.1)
         low, high = sorted(fit[b]["held_excursion"])
         assert low < fit[b]["value"] < high
 
@@ -547,8 +550,8 @@ def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
 def test_wall_fluidity_flags_a_held_error_beyond_its_linear_range(tmp_path):
     """With A held at 0.55 +- 0.2 (2 sigma reaches A = 0.15) g_w is far from linear in A: the
     re-fits at -2 sigma give g_w = 0.54 where the tangent predicts 0.29 (measured: tangent
-    0.0074, secant 0.055). The check says so (held_linear false, a note) and the secant, not
-    the tangent, enters g_w's error."""
+    0.0074, the -2 sigma side's half-excursion 0.12). The check says so (held_linear false, a
+    note) and the wider side, not the tangent, enters g_w's error."""
     from continuum.xi_inverse import fit_wall_fluidity
 
     plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
@@ -560,7 +563,23 @@ def test_wall_fluidity_flags_a_held_error_beyond_its_linear_range(tmp_path):
     for b in ("bottom", "top"):
         w = fit[b]
         assert w["held_linear"] is False and "not linear" in w["note"], w
-        assert w["error_from_held_secant"] > 3 * w["error_from_held"], w
+        assert w["error_from_held_refit"] > 3 * w["error_from_held"], w
         assert w["error"] == pytest.approx(math.hypot(w["error_statistical"],
-                                                      w["error_from_held_secant"]))
+                                                      w["error_from_held_refit"]))
         assert max(w["held_excursion"]) > w["value"] + 4 * w["error_from_held"]
+
+
+def test_held_linearity_catches_a_lopsided_interval():
+    """The default campaign's plane_V2.0 top wall (2026-12-22): g_w = 0.652, tangent held error
+    0.128, re-fits 1.050 at +2 sigma and 0.504 at -2 sigma. A quarter of their span (0.137)
+    matches the tangent, yet the +2 sigma side moves 1.55 tangents per sigma and the -2 sigma
+    side 0.58: lopsided, so not linear, and the wider side (0.199) is the held error. A
+    symmetric pair within a few per cent of the tangent is linear."""
+    from continuum.xi_inverse import held_linearity
+
+    refit, linear = held_linearity(0.652, [1.050, 0.504], 0.128)
+    assert linear is False
+    assert refit == pytest.approx((1.050 - 0.652) / 2)
+    assert abs(1.050 - 0.504) / 4 == pytest.approx(0.128, rel=0.1)  # the span alone passes
+    refit, linear = held_linearity(0.30, [0.3085, 0.2918], 0.0042)
+    assert linear is True and refit == pytest.approx(0.0042, rel=0.03)
