@@ -31,6 +31,7 @@ import argparse
 import copy
 import json
 import math
+import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -72,6 +73,7 @@ from continuum.xi_inverse import (
     InverseOptions,
     fit_inverse,
     fit_wall_fluidity,
+    law_covariance_by_refits,
     prepare_case,
 )
 
@@ -671,6 +673,23 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
             refused["inverse"] = f"inverse fit refused: {exc}"
         else:
             inverse["excluded"] = excluded
+            if wall_fluidity and "covariance_from_local_law" in inverse:
+                # the joint fit's wall fluidities: the law's part by re-fits (xi_inverse
+                # .law_covariance_by_refits: the tangent can be far off there)
+                print(f"calibrate: the held law's errors of the {len(inverse['free']) - 1} "
+                      "wall fluidities by re-fits (two joint fits per law parameter) ...",
+                      file=sys.stderr, flush=True)
+                tangent = inverse["covariance_from_local_law"]
+                try:
+                    refits = law_covariance_by_refits(usable, out["law"], params, inverse,
+                                                      tuple(inverse_free), tuple(wall_fluidity),
+                                                      param_cov, inverse_options)
+                except (InverseFitError, FieldTableError) as exc:
+                    tangent["note"] = f"re-fits failed ({exc}): the tangent, unchecked"
+                else:
+                    if refits is not None:
+                        inverse["covariance_from_local_law"] = refits | {
+                            "matrix_tangent": tangent["matrix"]}
             out["A_inverse"] = inverse
             results["inverse"] = inverse
     if not results:
@@ -718,6 +737,28 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
     out["A_flags"] = flags
 
 
+def joint_wall_fluidity(inverse: dict, key: str) -> dict:
+    """A wall fluidity fitted jointly with A (``--fit-wall-fluidity``): its value, statistical
+    error (the joint fit's sandwich covariance) and the held law's part (the fit's total
+    derivative in the law's parameters, ``covariance_from_local_law`` of the inverse fit), in
+    quadrature in ``error``. A's own error is already inside the joint covariance."""
+    def variance(section: str) -> float | None:
+        cov = inverse.get(section, {})
+        names = cov.get("params", [])
+        if key not in names:
+            return None
+        return max(float(np.asarray(cov["matrix"], float)[names.index(key), names.index(key)]),
+                   0.0)
+
+    statistical, law = variance("covariance"), variance("covariance_from_local_law")
+    entry = {"value": inverse["fitted"][key],
+             "error_statistical": None if statistical is None else math.sqrt(statistical),
+             "error_from_held": None if law is None else math.sqrt(law)}
+    entry["error"] = (None if statistical is None
+                      else math.sqrt(statistical + (law or 0.0)))
+    return entry
+
+
 def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: InverseOptions,
                        extras: bool) -> dict:
     """``wall_layers``: per plane-shear table the cosh wall-layer fit and the wall slip
@@ -756,16 +797,10 @@ def wall_layer_section(out: dict, loaded: dict, tables: dict, inverse_options: I
             profile = read_field_profile(tables[name][0])
             boundaries = GEOMETRIES["plane_shear"].boundaries
             if all(f"g_w:{name}:{b}" in joint for b in boundaries):
-                cov = out["A_inverse"].get("covariance", {})
-                names = cov.get("params", [])
-                matrix = np.asarray(cov.get("matrix", []), float)
-                walls = {}
-                for b in boundaries:
-                    key = f"g_w:{name}:{b}"
-                    err = (math.sqrt(max(matrix[names.index(key), names.index(key)], 0.0))
-                           if key in names else None)
-                    walls[b] = {"value": joint[key], "error": err}
-                source = "joint inverse fit (--fit-wall-fluidity)"
+                walls = {b: joint_wall_fluidity(out["A_inverse"], f"g_w:{name}:{b}")
+                         for b in boundaries}
+                source = ("joint inverse fit (--fit-wall-fluidity), the held law's errors "
+                          "propagated")
             else:
                 walls = fit_wall_fluidity(profile, law, params, boundaries, inverse_options,
                                           held_covariance(out))

@@ -462,8 +462,12 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         names = param_cov["params"]
         cov_l = np.asarray(param_cov["matrix"], float)
         sel = [names.index(n) for n in law_fixed]
-        grads = held_gradients(problem, start, law_fixed, theta, r0, J_all)[:, 0]
-        law_var = float(grads @ cov_l[np.ix_(sel, sel)] @ grads)
+        # every fitted parameter's total derivative in the held law (its error passed on to
+        # g_w where the wall fluidities are fitted jointly with A)
+        G_law = held_gradients(problem, start, law_fixed, theta, r0, J_all)[:, :theta.size]
+        law_cov = G_law.T @ cov_l[np.ix_(sel, sel)] @ G_law
+        grads = G_law[:, 0]
+        law_var = float(law_cov[0, 0])
     total = math.sqrt(error**2 + law_var) if math.isfinite(error) else math.inf
     minima = [float(grid[i]) for i in range(1, grid.size - 1)
               if phi[i] < phi[i - 1] and phi[i] < phi[i + 1]]
@@ -507,6 +511,9 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
     }
     if cov is not None and theta.size > 1:
         out["covariance"] = {"params": free, "matrix": cov.tolist()}
+        if grads.size:
+            out["covariance_from_local_law"] = {"params": free, "matrix": law_cov.tolist(),
+                                                "held": law_fixed}
     flags = []
     if A <= opts.A_bounds[0] * 1.01 or A >= opts.A_bounds[1] * 0.99:
         flags.append(f"A = {A:.4g} at a bound of the search {list(opts.A_bounds)}: "
@@ -523,6 +530,47 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         flags.append("flat objective: no curvature at the minimum, A not determined")
     out["flags"] = flags
     return out
+
+
+def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dict,
+                             fit: dict, free_extra=(), wall_fluidity: tuple[str, ...] = (),
+                             param_cov: dict | None = None,
+                             opts: InverseOptions = InverseOptions()) -> dict | None:
+    """The held law's covariance of every parameter of an inverse fit ``fit``, by re-fits:
+    the law moved +-1 sigma along each eigenvector e_i of its covariance (eigenvalue l_i),
+    D_i = (theta(q + sqrt(l_i) e_i) - theta(q - sqrt(l_i) e_i)) / 2, covariance sum_i D_i D_i^T.
+
+    Used where wall fluidities are fitted jointly with A: there the fit's linearised total
+    derivative (held_gradients) can be far off, as (J^T J)^-1 amplifies a near-null direction
+    of a run whose drive and two wall values trade off (wall-layer campaign, wl_V2: tangent
+    5.0 against a re-fit reading of 0.002). Costs two fits per law parameter. Returns None
+    without held law parameters; raises InverseFitError where a re-fit fails."""
+    names = [n for n in (param_cov or {}).get("params", []) if n in params
+             and n not in ("A", *free_extra)]
+    if not names:
+        return None
+    full = list(param_cov["params"])
+    sel = [full.index(n) for n in names]
+    cov_l = np.asarray(param_cov["matrix"], float)[np.ix_(sel, sel)]
+    eigenvalues, vectors = np.linalg.eigh(cov_l)
+    free = fit["free"]
+    cov = np.zeros((len(free), len(free)))
+    steps = []
+    for lam, vec in zip(eigenvalues, vectors.T, strict=True):
+        if lam <= 0:
+            continue
+        ends = []
+        for sign in (1.0, -1.0):
+            moved = dict(params) | {n: params[n] + sign * math.sqrt(lam) * float(v)
+                                    for n, v in zip(names, vec, strict=True)}
+            refit = fit_inverse(profiles, law, moved, free_extra, wall_fluidity, None, opts)
+            ends.append(np.array([refit["fitted"][k] for k in free]))
+        delta = (ends[0] - ends[1]) / 2.0
+        cov += np.outer(delta, delta)
+        steps.append({"direction": dict(zip(names, map(float, vec), strict=True)),
+                      "sigma": math.sqrt(lam)})
+    return {"params": free, "matrix": cov.tolist(), "held": names, "steps": steps,
+            "method": "re-fits at +-1 sigma along the held law covariance's eigenvectors"}
 
 
 def held_gradients(problem: Problem, params: dict, names: list[str], theta: np.ndarray,

@@ -278,6 +278,49 @@ def test_wall_fluidity_fitted_with_A(tmp_path):
         assert abs(fit["fitted"]["g_w:annular:outer"] - g_w) < 2 * error, drive
 
 
+def test_joint_wall_fluidity_carries_the_held_law(tmp_path):
+    """Fitted jointly with A (--fit-wall-fluidity), g_w's error carries the held law's: the
+    inverse fit's covariance_from_local_law (its total derivative in mu_s and b, drives
+    refitted) against central re-fits with mu_s and b moved (measured dg_w/d(mu_s, b) =
+    (-0.064, 0.019): the law's part 0.00099 outweighs the statistical 0.00087 at g_w = 0.0027),
+    and the calibration entry adds it to the statistical error in quadrature."""
+    from continuum.calibration import joint_wall_fluidity
+    from continuum.xi_inverse import law_covariance_by_refits
+
+    annular = {**ANNULAR, "fluidity_bc": {"inner": "neumann", "outer": {"value": 2e-3}}}
+    profiles = [read_field_profile(p) for p in
+                tables(tmp_path, np.random.default_rng(7), cases=(annular, GRAVITY))]
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    sigma = np.diag([0.004, 0.05]) ** 2
+    fit = fit_inverse(profiles, "linear", params, wall_fluidity=("outer",),
+                      param_cov={"params": ["mu_s", "b"], "matrix": sigma.tolist()})
+    key = "g_w:annular:outer"
+    law = fit["covariance_from_local_law"]
+    k = law["params"].index(key)
+    gradient = []
+    for name, step in (("mu_s", 0.003), ("b", 0.05)):
+        ends = [fit_inverse(profiles, "linear", dict(params, **{name: params[name] + sign * step}),
+                            wall_fluidity=("outer",))["fitted"][key] for sign in (1, -1)]
+        gradient.append((ends[0] - ends[1]) / (2 * step))
+    gradient = np.array(gradient)
+    expected = math.sqrt(gradient @ sigma @ gradient)
+    assert expected > 0.1 * np.sqrt(fit["covariance"]["matrix"][k][k]), gradient
+    assert math.sqrt(law["matrix"][k][k]) == pytest.approx(expected, rel=0.15), gradient
+    assert math.sqrt(law["matrix"][0][0]) == pytest.approx(fit["error_from_local_law"])
+    # the re-fit reading (what calibrate uses for joint g_w) agrees with the tangent here,
+    # where the joint fit is well conditioned
+    refits = law_covariance_by_refits(profiles, "linear", params, fit,
+                                      wall_fluidity=("outer",),
+                                      param_cov={"params": ["mu_s", "b"],
+                                                 "matrix": sigma.tolist()})
+    assert refits["params"] == law["params"]
+    assert math.sqrt(refits["matrix"][k][k]) == pytest.approx(expected, rel=0.15)
+    entry = joint_wall_fluidity(fit, key)
+    assert entry["error_from_held"] == pytest.approx(math.sqrt(law["matrix"][k][k]))
+    assert entry["error"] == pytest.approx(math.hypot(entry["error_statistical"],
+                                                      entry["error_from_held"]))
+
+
 def test_wall_slip_is_not_read_as_nonlocality(tmp_path):
     """DEM walls slip: synthetic tables whose flow takes up only 70 % of the moving wall's
     speed (calibration_synthetic slip = 0.3; geometry_measured holds the wall's speed and the
