@@ -754,6 +754,19 @@ def joint_wall_fluidity(inverse: dict, key: str) -> dict:
     entry = {"value": inverse["fitted"][key],
              "error_statistical": None if statistical is None else math.sqrt(statistical),
              "error_from_held": None if law is None else math.sqrt(law)}
+    refits = inverse.get("covariance_from_local_law", {})
+    if "linear" in refits and key in refits["params"]:
+        k = refits["params"].index(key)
+        up, down = refits["one_sided"]["up"][k], refits["one_sided"]["down"][k]
+        entry |= {"error_from_held_refit": max(up, down), "held_linear": refits["linear"][k]}
+        if not refits["linear"][k]:
+            law = max(law or 0.0, up**2, down**2)
+            entry["note"] = (
+                f"g_w is not linear in the held law over its 1 sigma: re-fits move it by "
+                f"{up:.2g} and {down:.2g} against +- {entry['error_from_held']:.2g}; its held "
+                "error is the wider side's, and a block bootstrap (--bootstrap) is the better "
+                "interval")
+            entry["error_from_held"] = math.sqrt(law)
     entry["error"] = (None if statistical is None
                       else math.sqrt(statistical + (law or 0.0)))
     return entry

@@ -543,7 +543,10 @@ def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dic
     Used where wall fluidities are fitted jointly with A: there the fit's linearised total
     derivative (held_gradients) can be far off, as (J^T J)^-1 amplifies a near-null direction
     of a run whose drive and two wall values trade off (wall-layer campaign, wl_V2: tangent
-    5.0 against a re-fit reading of 0.002). Costs two fits per law parameter. Returns None
+    5.0 against a re-fit reading of 0.002). Each side is also read alone (``one_sided``: the
+    up and down moves in quadrature over the directions); ``linear`` per parameter where both
+    are within half of the symmetric reading (as held_linearity). Costs two fits per law
+    parameter. Returns None
     without held law parameters; raises InverseFitError where a re-fit fails."""
     names = [n for n in (param_cov or {}).get("params", []) if n in params
              and n not in ("A", *free_extra)]
@@ -554,7 +557,9 @@ def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dic
     cov_l = np.asarray(param_cov["matrix"], float)[np.ix_(sel, sel)]
     eigenvalues, vectors = np.linalg.eigh(cov_l)
     free = fit["free"]
+    theta = np.array([fit["fitted"][k] for k in free])
     cov = np.zeros((len(free), len(free)))
+    up_var, down_var = np.zeros(len(free)), np.zeros(len(free))
     steps = []
     for lam, vec in zip(eigenvalues, vectors.T, strict=True):
         if lam <= 0:
@@ -567,9 +572,16 @@ def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dic
             ends.append(np.array([refit["fitted"][k] for k in free]))
         delta = (ends[0] - ends[1]) / 2.0
         cov += np.outer(delta, delta)
+        up_var += (ends[0] - theta) ** 2
+        down_var += (theta - ends[1]) ** 2
         steps.append({"direction": dict(zip(names, map(float, vec), strict=True)),
                       "sigma": math.sqrt(lam)})
+    sigma = np.sqrt(np.diag(cov))
+    sides = np.sqrt(np.stack([up_var, down_var]))
+    linear = np.all(np.abs(sides - sigma) <= 0.5 * sigma, axis=0)
     return {"params": free, "matrix": cov.tolist(), "held": names, "steps": steps,
+            "one_sided": {"up": sides[0].tolist(), "down": sides[1].tolist()},
+            "linear": [bool(x) for x in linear],
             "method": "re-fits at +-1 sigma along the held law covariance's eigenvectors"}
 
 

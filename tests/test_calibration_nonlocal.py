@@ -315,6 +315,7 @@ def test_joint_wall_fluidity_carries_the_held_law(tmp_path):
                                                  "matrix": sigma.tolist()})
     assert refits["params"] == law["params"]
     assert math.sqrt(refits["matrix"][k][k]) == pytest.approx(expected, rel=0.15)
+    assert refits["linear"][k] is True
     entry = joint_wall_fluidity(fit, key)
     assert entry["error_from_held"] == pytest.approx(math.sqrt(law["matrix"][k][k]))
     assert entry["error"] == pytest.approx(math.hypot(entry["error_statistical"],
@@ -626,3 +627,26 @@ def test_held_linearity_catches_a_lopsided_interval():
     assert abs(1.050 - 0.504) / 4 == pytest.approx(0.128, rel=0.1)  # the span alone passes
     refit, linear = held_linearity(0.30, [0.3085, 0.2918], 0.0042)
     assert linear is True and refit == pytest.approx(0.0042, rel=0.03)
+
+
+def test_joint_wall_fluidity_flags_a_lopsided_law_part():
+    """A jointly fitted g_w whose law re-fits move it 0.004 one way and 0.001 the other (against
+    the symmetric 0.0025) is flagged, and the wider side, not the symmetric reading, enters its
+    error; a symmetric one keeps the symmetric reading."""
+    from continuum.calibration import joint_wall_fluidity
+
+    inverse = {"fitted": {"A": 1.0, "g_w:r:top": 0.3, "g_w:r:bottom": 0.2},
+               "covariance": {"params": ["A", "g_w:r:top", "g_w:r:bottom"],
+                              "matrix": np.diag([1e-4, 9e-6, 9e-6]).tolist()},
+               "covariance_from_local_law": {
+                   "params": ["A", "g_w:r:top", "g_w:r:bottom"],
+                   "matrix": np.diag([1e-6, 0.0025**2, 0.0025**2]).tolist(),
+                   "one_sided": {"up": [1e-3, 0.004, 0.0026], "down": [1e-3, 0.001, 0.0024]},
+                   "linear": [True, False, True]}}
+    top = joint_wall_fluidity(inverse, "g_w:r:top")
+    assert top["held_linear"] is False and "not linear" in top["note"]
+    assert top["error_from_held"] == pytest.approx(0.004)
+    assert top["error"] == pytest.approx(math.hypot(0.003, 0.004))
+    bottom = joint_wall_fluidity(inverse, "g_w:r:bottom")
+    assert bottom["held_linear"] is True and "note" not in bottom
+    assert bottom["error"] == pytest.approx(math.hypot(0.003, 0.0025))
