@@ -69,6 +69,7 @@ from continuum.xi_direct import (
     make_law,
 )
 from continuum.xi_inverse import (
+    NOT_LINEAR_ADVICE,
     InverseFitError,
     InverseOptions,
     fit_inverse,
@@ -763,9 +764,8 @@ def joint_wall_fluidity(inverse: dict, key: str) -> dict:
             law = max(law or 0.0, up**2, down**2)
             entry["note"] = (
                 f"g_w is not linear in the held law over its 1 sigma: re-fits move it by "
-                f"{up:.2g} and {down:.2g} against +- {entry['error_from_held']:.2g}; its held "
-                "error is the wider side's, and a block bootstrap (--bootstrap) is the better "
-                "interval")
+                f"{up:.2g} and {down:.2g} against +- {entry['error_from_held']:.2g}; "
+                f"{NOT_LINEAR_ADVICE}")
             entry["error_from_held"] = math.sqrt(law)
     entry["error"] = (None if statistical is None
                       else math.sqrt(statistical + (law or 0.0)))

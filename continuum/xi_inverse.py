@@ -545,7 +545,7 @@ def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dic
     of a run whose drive and two wall values trade off (wall-layer campaign, wl_V2: tangent
     5.0 against a re-fit reading of 0.002). Each side is also read alone (``one_sided``: the
     up and down moves in quadrature over the directions); ``linear`` per parameter where both
-    are within half of the symmetric reading (as held_linearity). Costs two fits per law
+    are within half of the symmetric reading (held_linearity). Costs two fits per law
     parameter. Returns None
     without held law parameters; raises InverseFitError where a re-fit fails."""
     names = [n for n in (param_cov or {}).get("params", []) if n in params
@@ -576,12 +576,11 @@ def law_covariance_by_refits(profiles: list[FieldProfile], law: str, params: dic
         down_var += (theta - ends[1]) ** 2
         steps.append({"direction": dict(zip(names, map(float, vec), strict=True)),
                       "sigma": math.sqrt(lam)})
-    sigma = np.sqrt(np.diag(cov))
-    sides = np.sqrt(np.stack([up_var, down_var]))
-    linear = np.all(np.abs(sides - sigma) <= 0.5 * sigma, axis=0)
+    up, down = np.sqrt(up_var), np.sqrt(down_var)
+    linear = [held_linearity([u, d], s)[1]
+              for u, d, s in zip(up, down, np.sqrt(np.diag(cov)), strict=True)]
     return {"params": free, "matrix": cov.tolist(), "held": names, "steps": steps,
-            "one_sided": {"up": sides[0].tolist(), "down": sides[1].tolist()},
-            "linear": [bool(x) for x in linear],
+            "one_sided": {"up": up.tolist(), "down": down.tolist()}, "linear": linear,
             "method": "re-fits at +-1 sigma along the held law covariance's eigenvectors"}
 
 
@@ -604,18 +603,17 @@ def held_gradients(problem: Problem, params: dict, names: list[str], theta: np.n
     return np.array(rows).reshape(len(names), J.shape[1])
 
 
-def held_linearity(value: float, ends: list[float], tangent: float) -> tuple[float, bool]:
-    """Whether a fitted value is linear in its held parameters over their 2 sigma.
-
-    ``ends``: the re-fits at the held parameters moved +-2 sigma along the direction that
-    moves the value most, where the linear prediction is value +- 2 ``tangent``. Each side's
-    half-excursion |end - value| / 2 is a one-sided reading of the held error. Returns (the
-    wider side's reading, linear): linear when both sides are within half a tangent of it, so
-    that a branch jump on one side, or a curvature that makes the interval lopsided (a quarter
-    of the span can still match the tangent), is caught.
-    """
-    sides = [abs(end - value) / 2.0 for end in ends]
+def held_linearity(sides: list[float], tangent: float) -> tuple[float, bool]:
+    """Whether a fitted value is linear in its held parameters: ``sides``, one-sided readings
+    of its held error from re-fits with the held parameters moved each way (per sigma), against
+    the linear reading ``tangent``. Returns (the wider side, linear): linear when both sides are
+    within half a tangent of it, so that a branch jump on one side, or a curvature that makes
+    the interval lopsided (a quarter of the span can still match the tangent), is caught."""
     return max(sides), all(abs(side - tangent) <= 0.5 * tangent for side in sides)
+
+
+NOT_LINEAR_ADVICE = ("its held error is the wider side's, and a block bootstrap (--bootstrap) "
+                     "is the better interval")
 
 
 def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
@@ -725,15 +723,14 @@ def fit_wall_fluidity(profile: FieldProfile, law: str, params: dict,
             if len(ends) < 2:
                 out[boundary]["error"] = float(math.hypot(errors[k], tangent))
                 continue
-            refit, linear = held_linearity(value, ends, tangent)
+            refit, linear = held_linearity([abs(end - value) / 2.0 for end in ends], tangent)
             out[boundary] |= {"held_excursion": ends, "error_from_held_refit": refit,
                               "held_linear": linear}
             if not linear:
                 out[boundary]["note"] = (
                     f"g_w is not linear in the held parameters over their 2 sigma: re-fits give "
                     f"{ends[0]:.4g} (+2 sigma) and {ends[1]:.4g} (-2 sigma) around {value:.4g} "
-                    f"(linear: +- {2 * tangent:.2g}); its held error is the wider side's, and a "
-                    "block bootstrap (--bootstrap) is the better interval")
+                    f"(linear: +- {2 * tangent:.2g}); {NOT_LINEAR_ADVICE}")
         held_error = (tangent if out[boundary].get("held_linear") is not False
                       else max(tangent, out[boundary]["error_from_held_refit"]))
         out[boundary]["error"] = float(math.sqrt(errors[k] ** 2 + held_error**2))

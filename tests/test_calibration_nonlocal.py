@@ -549,6 +549,21 @@ def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_ke
     assert inside >= 34
 
 
+def held_wall_fluidity_fit(tmp_path, a_sigma: float):
+    """A synthetic plane-shear run with wall fluidities 0.3 at both walls, and its per-run
+    g_w fit with mu_s, b and A held at their true values, errors (0.004, 0.05, ``a_sigma``):
+    (profile, held values, their covariance, the fit)."""
+    from continuum.xi_inverse import fit_wall_fluidity
+
+    plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
+    profile = read_field_profile(tables(tmp_path, np.random.default_rng(4), cases=(plane,))[0])
+    held = {"mu_s": TRUE["mu_s"], "b": TRUE["b"], "A": TRUE["A"]}
+    sigma = np.diag([0.004, 0.05, a_sigma]) ** 2
+    fit = fit_wall_fluidity(profile, "linear", held,
+                            held_cov={"params": ["mu_s", "b", "A"], "matrix": sigma.tolist()})
+    return profile, held, sigma, fit
+
+
 def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
     """fit_wall_fluidity holds mu_s, b and A: their errors enter g_w's through the fit's
     implicit derivative (xi_inverse.held_gradients, the drive refitted too). On a synthetic
@@ -556,12 +571,7 @@ def test_wall_fluidity_errors_carry_the_held_law_and_A(tmp_path):
     mu_s +- 0.003 (central differences), and error_from_held is sqrt(g^T Sigma g)."""
     from continuum.xi_inverse import fit_wall_fluidity
 
-    plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
-    profile = read_field_profile(tables(tmp_path, np.random.default_rng(4), cases=(plane,))[0])
-    held = {"mu_s": TRUE["mu_s"], "b": TRUE["b"], "A": TRUE["A"]}
-    sigma = np.diag([0.004, 0.05, 0.04]) ** 2
-    fit = fit_wall_fluidity(profile, "linear", held,
-                            held_cov={"params": ["mu_s", "b", "A"], "matrix": sigma.tolist()})
+    profile, held, sigma, fit = held_wall_fluidity_fit(tmp_path, a_sigma=0.04)
     assert fit["held"] == ["mu_s", "b", "A"]
     gradient = {}
     for name, step in (("mu_s", 0.003), ("b", 0.05), ("A", 0.03)):
@@ -596,14 +606,7 @@ def test_wall_fluidity_flags_a_held_error_beyond_its_linear_range(tmp_path):
     re-fits at -2 sigma give g_w = 0.54 where the tangent predicts 0.29 (measured: tangent
     0.0074, the -2 sigma side's half-excursion 0.12). The check says so (held_linear false, a
     note) and the wider side, not the tangent, enters g_w's error."""
-    from continuum.xi_inverse import fit_wall_fluidity
-
-    plane = {**PLANE[2], "fluidity_bc": {"bottom": {"value": 0.3}, "top": {"value": 0.3}}}
-    profile = read_field_profile(tables(tmp_path, np.random.default_rng(4), cases=(plane,))[0])
-    held = {"mu_s": TRUE["mu_s"], "b": TRUE["b"], "A": TRUE["A"]}
-    sigma = np.diag([0.004, 0.05, 0.2]) ** 2
-    fit = fit_wall_fluidity(profile, "linear", held,
-                            held_cov={"params": ["mu_s", "b", "A"], "matrix": sigma.tolist()})
+    fit = held_wall_fluidity_fit(tmp_path, a_sigma=0.2)[3]
     for b in ("bottom", "top"):
         w = fit[b]
         assert w["held_linear"] is False and "not linear" in w["note"], w
@@ -621,11 +624,11 @@ def test_held_linearity_catches_a_lopsided_interval():
     symmetric pair within a few per cent of the tangent is linear."""
     from continuum.xi_inverse import held_linearity
 
-    refit, linear = held_linearity(0.652, [1.050, 0.504], 0.128)
+    refit, linear = held_linearity([(1.050 - 0.652) / 2, (0.652 - 0.504) / 2], 0.128)
     assert linear is False
     assert refit == pytest.approx((1.050 - 0.652) / 2)
     assert abs(1.050 - 0.504) / 4 == pytest.approx(0.128, rel=0.1)  # the span alone passes
-    refit, linear = held_linearity(0.30, [0.3085, 0.2918], 0.0042)
+    refit, linear = held_linearity([(0.3085 - 0.30) / 2, (0.30 - 0.2918) / 2], 0.0042)
     assert linear is True and refit == pytest.approx(0.0042, rel=0.03)
 
 
