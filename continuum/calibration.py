@@ -691,6 +691,7 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
                     if refits is not None:
                         inverse["covariance_from_local_law"] = refits | {
                             "matrix_tangent": tangent["matrix"]}
+                        refit_law_part_of_A(inverse)
             out["A_inverse"] = inverse
             results["inverse"] = inverse
     if not results:
@@ -738,35 +739,72 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
     out["A_flags"] = flags
 
 
+def _variance(inverse: dict, section: str, key: str) -> float | None:
+    """The variance of fitted parameter ``key`` in the inverse fit's covariance ``section``."""
+    cov = inverse.get(section, {})
+    names = cov.get("params", [])
+    if key not in names:
+        return None
+    k = names.index(key)
+    return max(float(np.asarray(cov["matrix"], float)[k, k]), 0.0)
+
+
+def held_part_by_refits(inverse: dict, key: str) -> dict | None:
+    """The held law's part of fitted parameter ``key`` as the re-fits read it
+    (xi_inverse.law_covariance_by_refits, in ``covariance_from_local_law`` where calibrate
+    took it so): ``variance`` (the symmetric reading; the wider side's where the two sides
+    are not linear, held_linearity), ``linear``, the sides ``up`` / ``down`` and, where not
+    linear, a ``note``. None where the covariance is the tangent's."""
+    refits = inverse.get("covariance_from_local_law", {})
+    if "linear" not in refits or key not in refits["params"]:
+        return None
+    k = refits["params"].index(key)
+    up, down = refits["one_sided"]["up"][k], refits["one_sided"]["down"][k]
+    variance, linear = _variance(inverse, "covariance_from_local_law", key), refits["linear"][k]
+    part = {"variance": variance, "linear": linear, "up": up, "down": down}
+    if not linear:
+        part["variance"] = max(variance, up**2, down**2)
+        part["note"] = (f"{key.split(':')[0]} is not linear in the held law over its 1 sigma: "
+                        f"re-fits move it by {up:.2g} and {down:.2g} against +- "
+                        f"{math.sqrt(variance):.2g}; {NOT_LINEAR_ADVICE}")
+    return part
+
+
+def refit_law_part_of_A(inverse: dict) -> None:
+    """A fitted jointly with wall fluidities: its held law part from the re-fits, as the wall
+    fluidities' (the tangent, kept as ``error_from_local_law_tangent``, shares the fit's
+    near-null directions: wall-layer campaign 0.018 against the re-fits' 0.006); ``error``
+    the statistical and that part in quadrature."""
+    part = held_part_by_refits(inverse, "A")
+    if part is None or not math.isfinite(inverse["error_statistical"]):
+        return
+    inverse["error_from_local_law_tangent"] = inverse["error_from_local_law"]
+    inverse["error_from_local_law"] = math.sqrt(part["variance"])
+    inverse["error_from_local_law_linear"] = part["linear"]
+    inverse["error"] = math.hypot(inverse["error_statistical"], inverse["error_from_local_law"])
+    if "note" in part:
+        inverse["flags"].append(part["note"])
+
+
 def joint_wall_fluidity(inverse: dict, key: str) -> dict:
     """A wall fluidity fitted jointly with A (``--fit-wall-fluidity``): its value, statistical
-    error (the joint fit's sandwich covariance) and the held law's part (the fit's total
-    derivative in the law's parameters, ``covariance_from_local_law`` of the inverse fit), in
-    quadrature in ``error``. A's own error is already inside the joint covariance."""
-    def variance(section: str) -> float | None:
-        cov = inverse.get(section, {})
-        names = cov.get("params", [])
-        if key not in names:
-            return None
-        return max(float(np.asarray(cov["matrix"], float)[names.index(key), names.index(key)]),
-                   0.0)
-
-    statistical, law = variance("covariance"), variance("covariance_from_local_law")
+    error (the joint fit's sandwich covariance) and the held law's part (the re-fits' reading
+    where calibrate took them, held_part_by_refits; else the fit's total derivative in the
+    law's parameters), in quadrature in ``error``. A's own error is already inside the joint
+    covariance."""
+    statistical = _variance(inverse, "covariance", key)
+    law = _variance(inverse, "covariance_from_local_law", key)
     entry = {"value": inverse["fitted"][key],
              "error_statistical": None if statistical is None else math.sqrt(statistical),
              "error_from_held": None if law is None else math.sqrt(law)}
-    refits = inverse.get("covariance_from_local_law", {})
-    if "linear" in refits and key in refits["params"]:
-        k = refits["params"].index(key)
-        up, down = refits["one_sided"]["up"][k], refits["one_sided"]["down"][k]
-        entry |= {"error_from_held_refit": max(up, down), "held_linear": refits["linear"][k]}
-        if not refits["linear"][k]:
-            law = max(law or 0.0, up**2, down**2)
-            entry["note"] = (
-                f"g_w is not linear in the held law over its 1 sigma: re-fits move it by "
-                f"{up:.2g} and {down:.2g} against +- {entry['error_from_held']:.2g}; "
-                f"{NOT_LINEAR_ADVICE}")
-            entry["error_from_held"] = math.sqrt(law)
+    part = held_part_by_refits(inverse, key)
+    if part is not None:
+        entry |= {"error_from_held_refit": max(part["up"], part["down"]),
+                  "held_linear": part["linear"]}
+        law = part["variance"]
+        entry["error_from_held"] = math.sqrt(law)
+        if "note" in part:
+            entry["note"] = part["note"]
     entry["error"] = (None if statistical is None
                       else math.sqrt(statistical + (law or 0.0)))
     return entry

@@ -97,11 +97,11 @@ def test_intervals_cover_the_true_A_over_seeds(tmp_path):
     xi_direct.kernel_bias) and for the noise's (-1 %, 0.7 of its standard error:
     xi_direct.noise_bias); its mean over the seeds must lie within 0.4 of its mean standard
     error of the truth, and closer than the value as read. Measured on these seeds
-    (100 .. 139): inverse 36/40 (over 142 seeds 91.5 %); direct 40/40 (over 80 seeds 79, mean
+    (100 .. 139): inverse 36/40 (over 542 seeds 94.8 %, its spread 1.01 - 1.03 times its
+    error); direct 40/40 (over 80 seeds 79, mean
     A 0.5513; with the kernel correction alone 67 of 80, mean 0.5442, 0.7 standard errors
     low); nu 35/40 (over 80 seeds 74, its errors the replicas' spread; the sandwich's, 0.56 of
-    it, would cover 58). What is left of the inverse fit's under-coverage (its spread is 1.1
-    times its error) is not the kernel correlation (docs/calibration.md, Uncertainty)."""
+    it, would cover 58). (docs/calibration.md, Uncertainty)."""
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
     inside = {"direct": 0, "inverse": 0, "nu": 0}
     corrected, uncorrected, errors = [], [], []
@@ -283,8 +283,10 @@ def test_joint_wall_fluidity_carries_the_held_law(tmp_path):
     inverse fit's covariance_from_local_law (its total derivative in mu_s and b, drives
     refitted) against central re-fits with mu_s and b moved (measured dg_w/d(mu_s, b) =
     (-0.064, 0.019): the law's part 0.00099 outweighs the statistical 0.00087 at g_w = 0.0027),
-    and the calibration entry adds it to the statistical error in quadrature."""
-    from continuum.calibration import joint_wall_fluidity
+    and the calibration entry adds it to the statistical error in quadrature. A's own held
+    part, once the re-fits are taken (calibration.refit_law_part_of_A), is their reading and
+    matches the central re-fits' A too."""
+    from continuum.calibration import joint_wall_fluidity, refit_law_part_of_A
     from continuum.xi_inverse import law_covariance_by_refits
 
     annular = {**ANNULAR, "fluidity_bc": {"inner": "neumann", "outer": {"value": 2e-3}}}
@@ -297,12 +299,13 @@ def test_joint_wall_fluidity_carries_the_held_law(tmp_path):
     key = "g_w:annular:outer"
     law = fit["covariance_from_local_law"]
     k = law["params"].index(key)
-    gradient = []
+    gradient, gradient_A = [], []
     for name, step in (("mu_s", 0.003), ("b", 0.05)):
         ends = [fit_inverse(profiles, "linear", dict(params, **{name: params[name] + sign * step}),
-                            wall_fluidity=("outer",))["fitted"][key] for sign in (1, -1)]
-        gradient.append((ends[0] - ends[1]) / (2 * step))
-    gradient = np.array(gradient)
+                            wall_fluidity=("outer",))["fitted"] for sign in (1, -1)]
+        gradient.append((ends[0][key] - ends[1][key]) / (2 * step))
+        gradient_A.append((ends[0]["A"] - ends[1]["A"]) / (2 * step))
+    gradient, gradient_A = np.array(gradient), np.array(gradient_A)
     expected = math.sqrt(gradient @ sigma @ gradient)
     assert expected > 0.1 * np.sqrt(fit["covariance"]["matrix"][k][k]), gradient
     assert math.sqrt(law["matrix"][k][k]) == pytest.approx(expected, rel=0.15), gradient
@@ -320,6 +323,18 @@ def test_joint_wall_fluidity_carries_the_held_law(tmp_path):
     assert entry["error_from_held"] == pytest.approx(math.sqrt(law["matrix"][k][k]))
     assert entry["error"] == pytest.approx(math.hypot(entry["error_statistical"],
                                                       entry["error_from_held"]))
+    # A's held part from the re-fits, as calibrate takes it
+    expected_A = math.sqrt(gradient_A @ sigma @ gradient_A)
+    taken = dict(fit, flags=[], covariance_from_local_law=refits | {
+        "matrix_tangent": law["matrix"]})
+    refit_law_part_of_A(taken)
+    assert taken["error_from_local_law_tangent"] == fit["error_from_local_law"]
+    assert taken["error_from_local_law"] == pytest.approx(expected_A, rel=0.15), gradient_A
+    assert taken["error_from_local_law_linear"] is True and taken["flags"] == []
+    assert taken["error"] == pytest.approx(math.hypot(fit["error_statistical"],
+                                                      taken["error_from_local_law"]))
+    entry = joint_wall_fluidity(taken, key)
+    assert entry["error_from_held"] == pytest.approx(math.sqrt(refits["matrix"][k][k]))
 
 
 def test_wall_slip_is_not_read_as_nonlocality(tmp_path):
@@ -635,8 +650,9 @@ def test_held_linearity_catches_a_lopsided_interval():
 def test_joint_wall_fluidity_flags_a_lopsided_law_part():
     """A jointly fitted g_w whose law re-fits move it 0.004 one way and 0.001 the other (against
     the symmetric 0.0025) is flagged, and the wider side, not the symmetric reading, enters its
-    error; a symmetric one keeps the symmetric reading."""
-    from continuum.calibration import joint_wall_fluidity
+    error; a symmetric one keeps the symmetric reading. The same for A
+    (calibration.refit_law_part_of_A)."""
+    from continuum.calibration import joint_wall_fluidity, refit_law_part_of_A
 
     inverse = {"fitted": {"A": 1.0, "g_w:r:top": 0.3, "g_w:r:bottom": 0.2},
                "covariance": {"params": ["A", "g_w:r:top", "g_w:r:bottom"],
@@ -653,3 +669,13 @@ def test_joint_wall_fluidity_flags_a_lopsided_law_part():
     bottom = joint_wall_fluidity(inverse, "g_w:r:bottom")
     assert bottom["held_linear"] is True and "note" not in bottom
     assert bottom["error"] == pytest.approx(math.hypot(0.003, 0.0025))
+    # A the same way: lopsided re-fits flagged, the wider side in its error
+    inverse["covariance_from_local_law"]["one_sided"]["up"][0] = 3e-3
+    inverse["covariance_from_local_law"]["linear"][0] = False
+    inverse |= {"error_statistical": 0.01, "error_from_local_law": 5e-3, "error": 0.0112,
+                "flags": []}
+    refit_law_part_of_A(inverse)
+    assert inverse["error_from_local_law"] == pytest.approx(3e-3)
+    assert inverse["error_from_local_law_tangent"] == 5e-3
+    assert inverse["error"] == pytest.approx(math.hypot(0.01, 3e-3))
+    assert len(inverse["flags"]) == 1 and inverse["flags"][0].startswith("A is not linear")
