@@ -51,6 +51,7 @@ from continuum.field_profiles import (
     read_table,
 )
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
+from continuum.noise_correlation import effective_dof, interval_95
 from continuum.options import (
     BULK_WALL_MARGIN,
     DEFAULT_LAW,
@@ -704,6 +705,7 @@ def measure_A(out: dict, fit: dict, tables: dict, loaded: dict, nonlocal_: list[
         chosen = "direct"
     out["A"] = results[chosen]["value"]
     out["A_err"] = results[chosen]["error"]
+    out["A_interval_95"] = results[chosen]["interval_95"]
     out["A_method"] = chosen
     if inverse_at_bound and chosen == "direct":
         out["A_note"] = ("A measured by the direct method: the inverse fit's A is at a bound of "
@@ -782,6 +784,9 @@ def refit_law_part_of_A(inverse: dict) -> None:
     inverse["error_from_local_law"] = math.sqrt(part["variance"])
     inverse["error_from_local_law_linear"] = part["linear"]
     inverse["error"] = math.hypot(inverse["error_statistical"], inverse["error_from_local_law"])
+    inverse["dof"] = effective_dof([inverse["error_statistical"] ** 2, part["variance"]],
+                                   [inverse["dof_statistical"], math.inf])
+    inverse["interval_95"] = interval_95(inverse["value"], inverse["error"], inverse["dof"])
     if "note" in part:
         inverse["flags"].append(part["note"])
 
@@ -1160,6 +1165,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
                  f"{calibration['A_inverse']['error']:.2g}"
     print(f"calibrate ({args.law}, {len(calibration['cases'])} runs, chi2/dof = "
           f"{calibration['chi2']:.3g}/{calibration['dof']}): {values}{extra} -> {args.out}")
+    if "A_interval_95" in calibration:
+        low, high = calibration["A_interval_95"]
+        dof = calibration[f"A_{calibration['A_method']}"]["dof"]
+        print(f"calibrate: A's 95 % interval {low:.3g} .. {high:.3g} (Student's t, "
+              + ("known errors" if not math.isfinite(dof) else f"{dof:.3g} dof") + ")")
     for flag in calibration.get("A_flags", []):
         print(f"calibrate: flag: {flag}")
     for case, walls in calibration.get("wall_layers", {}).get("wall_fluidity", {}).items():

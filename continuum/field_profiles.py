@@ -213,8 +213,10 @@ def read_table(path: str | Path, error: type[ValueError] = FieldTableError,
     return table, meta
 
 
-def read_field_profile(path: str | Path) -> FieldProfile:
-    """Read one field table for the nonlocal calibration (one-line errors naming the file)."""
+def read_field_profile(path: str | Path, pool_errors: bool = True) -> FieldProfile:
+    """Read one field table for the nonlocal calibration (one-line errors naming the file).
+    Where the table has time blocks its errors are pooled along the profile
+    (:func:`pooled_errors`; ``pool_errors=False`` keeps each bin's own, for comparison)."""
     path = Path(path)
     meta_path = path.with_suffix(".json")
     table, meta = read_table(path, need_meta=True)
@@ -250,12 +252,46 @@ def read_field_profile(path: str | Path) -> FieldProfile:
     noise_model = cg.get("noise_model", "kernel_derivative")
     x = table[coord].to_numpy(float)
     blocks = read_block_values(path, meta, coord, x)
+    if blocks is not None and pool_errors:  # the errors are the blocks' own, bin by bin
+        errors = pooled_errors(x, errors, width)
     return FieldProfile(path=path, case=case, coordinate=coord,
                         x=x, values=values, errors=errors,
                         width=width, d=d, rho_s=rho_s,
                         walls=walls_of(case, measured), polar=case["geometry"] == "annular_shear",
                         steady=steady if isinstance(steady, bool) else None, measured=measured,
                         kernel=kernel, noise_model=noise_model, blocks=blocks)
+
+
+ERROR_POOL_WIDTHS = 4.0  # kernel widths each side over which block errors are pooled
+
+
+def pooled_errors(x: np.ndarray, errors: dict[str, np.ndarray], width: float,
+                  half_window: float = ERROR_POOL_WIDTHS) -> dict[str, np.ndarray]:
+    """A table's errors from its time blocks, pooled along the profile: each bin's variance
+    replaced by the mean variance of the bins within ``half_window`` kernel widths (the
+    finite ones; a non-finite error stays).
+
+    Why: with nb blocks, a bin's error sd_b / sqrt(nb) is itself a chi^2 draw with nb - 1
+    degrees of freedom (5 blocks: +-35 %), and it comes from the same blocks as the bin's
+    value. Used as a weight, it gives most weight to the bins whose blocks agree by chance,
+    and the blocks' covariance (the sandwich's meat) is small exactly there, so the fit's
+    error is understated: synthetic tables from 6 blocks (annulus + shear_gravity, w = 0.5 d,
+    152 seeds) put the true A inside the inverse fit's 2 sigma in 76 % (its spread 1.75 times
+    its error) and the direct A's in 89 %; with the true errors as weights 95 % and 97 %.
+    The true errors vary smoothly along a coarse-grained profile (over the flow's own
+    scales), the chi^2 scatter does not, so pooling over +-4 w (several noise correlation
+    lengths) takes most of it out while keeping the errors' variation: the inverse fit's 2
+    sigma then covers 94 % (spread 1.10 times the error; docs/calibration.md, Uncertainty).
+    The meats still use the blocks' own covariance."""
+    near = np.abs(x[:, None] - x[None, :]) <= half_window * width
+    out = {}
+    for name, err in errors.items():
+        ok = np.isfinite(err)
+        count = near @ ok.astype(float)
+        variance = near @ np.where(ok, err, 0.0) ** 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[name] = np.where(ok & (count > 0), np.sqrt(variance / count), err)
+    return out
 
 
 def read_block_values(path: str | Path, meta: dict, coord: str, x: np.ndarray

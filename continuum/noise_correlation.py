@@ -118,3 +118,33 @@ def velocity_rate_correlation(x: np.ndarray, kernel: str, width: float, noise_mo
     what = (f"{kernel} kernel autocorrelation (w = {width:g}); gamma_dot's noise the "
             "derivative of v's" + (" (r d(v/r)/dr)" if polar else ""))
     return corr, what
+
+
+def effective_dof(variances, dofs) -> float:
+    """Welch-Satterthwaite degrees of freedom of a variance sum_c v_c whose parts are
+    estimated with dof_c degrees of freedom each (a case's time-block covariance from nb
+    blocks: nb - 1; a part taken as known, the kernel model's: inf):
+
+        dof = (sum_c v_c)^2 / sum_c (v_c^2 / dof_c),
+
+    the dof of the scaled chi^2 that matches the sum's first two moments. inf when every
+    part is known (or the sum is 0)."""
+    total = float(sum(variances))
+    spread = sum(v * v / d for v, d in zip(variances, dofs, strict=True)
+                 if math.isfinite(d) and d > 0)
+    if total <= 0 or spread <= 0:
+        return math.inf
+    return total * total / spread
+
+
+def interval_95(value: float, error: float, dof: float) -> list[float]:
+    """The 95 % interval value +- t error of an estimate whose error has ``dof`` degrees of
+    freedom (Student's t quantile t_0.975(dof); 1.96 for a known error): with errors from a
+    few time blocks per run a +-2 sigma interval covers less than 95 % (16 blocks: 93.6 %,
+    6 blocks: 90 %; docs/calibration.md, Uncertainty)."""
+    if not math.isfinite(error):
+        return [-math.inf, math.inf]
+    from scipy.stats import norm, t  # here: scipy.stats takes a while to import
+
+    factor = float(norm.ppf(0.975)) if not math.isfinite(dof) else float(t.ppf(0.975, dof))
+    return [value - factor * error, value + factor * error]

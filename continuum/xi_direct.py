@@ -63,6 +63,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from continuum.field_profiles import FieldProfile
+from continuum.noise_correlation import effective_dof, interval_95
 from continuum.options import (
     XI_KERNEL_CORRECTION,
     XI_NOISE_REPLICAS,
@@ -390,9 +391,16 @@ def _fit(tables, sets, used, fit_nu: bool, start, noise: str = "auto",
 def _sandwich(theta, tables, sets, used, fit_nu: bool, noise: str = "auto") -> np.ndarray:
     """H^-1 B H^-1 at ``theta``; B from each table's time blocks where it has them (``noise``
     ``auto``) or from the kernel model (``kernel``, or a table without blocks)."""
+    return sum(_sandwich_parts(theta, tables, sets, used, fit_nu, noise)[0])
+
+
+def _sandwich_parts(theta, tables, sets, used, fit_nu: bool, noise: str = "auto"
+                    ) -> tuple[list[np.ndarray], list[float]]:
+    """Each table's part H^-1 B_t H^-1 of :func:`_sandwich` and the degrees of freedom of its
+    B_t (nb - 1 from nb time blocks, inf from the kernel model)."""
     beta, nu = theta[0], (theta[1] if fit_nu else 0.5)
     H = np.zeros((theta.size, theta.size))
-    B = np.zeros_like(H)
+    B_parts, dofs = [], []
     for t, ps, u in zip(tables, sets, used, strict=True):
         if not u.any():
             continue
@@ -412,11 +420,35 @@ def _sandwich(theta, tables, sets, used, fit_nu: bool, noise: str = "auto") -> n
             dr = a * dG0[:, idx] - c * dL[:, idx] + dmu[:, idx] * jm + dp[:, idx] * jp
             projected = dr @ WJ
             nb = dmu.shape[0]
-            B += projected.T @ projected / (nb * (nb - 1))
+            B_parts.append(projected.T @ projected / (nb * (nb - 1)))
+            dofs.append(float(nb - 1))
         else:
-            B += WJ.T @ _full_covariance(t, J_g, jm, jp, idx) @ WJ
+            B_parts.append(WJ.T @ _full_covariance(t, J_g, jm, jp, idx) @ WJ)
+            dofs.append(math.inf)
     Hinv = np.linalg.pinv(H)
-    return Hinv @ B @ Hinv
+    if not B_parts:
+        return [np.zeros_like(H)], [math.inf]
+    return [Hinv @ B @ Hinv for B in B_parts], dofs
+
+
+def _dof(theta, tables, sets, used, fit_nu: bool, k: int) -> float:
+    """Degrees of freedom of parameter k's sandwich variance (noise_correlation.effective_dof
+    over the tables' parts)."""
+    parts, dofs = _sandwich_parts(theta, tables, sets, used, fit_nu)
+    return effective_dof([part[k, k] for part in parts], dofs)
+
+
+def _replicas_dof(var_sandwich: float, replicas_sd: float, dof_sandwich: float,
+                  n_replicas: int) -> float:
+    """Degrees of freedom of the statistical variance max(sandwich, replicas' spread^2) +
+    spread^2 / N. The replicas' noise is drawn with the tables' covariance, so their spread
+    carries its dof as well as its own N - 1: relative variances add,
+    1 / dof = 1 / dof_sandwich + 1 / (N - 1); their mean's term has N - 1."""
+    spread2 = replicas_sd**2
+    dof_main = dof_sandwich if var_sandwich >= spread2 else 1.0 / (
+        1.0 / dof_sandwich + 1.0 / max(n_replicas - 1, 1))
+    return effective_dof([max(var_sandwich, spread2), spread2 / n_replicas],
+                         [dof_main, float(n_replicas - 1)])
 
 
 def _start_A2(sets, used) -> float:
@@ -647,7 +679,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     A = math.sqrt(a2)
     var_A = var_a2 / (4 * a2)
     var_A_kernel = float(_sandwich(theta, tables, sets, used, False, "kernel")[0, 0]) / (4 * a2)
+    dof_A = _dof(theta, tables, sets, used, False, 0)
     theta, cov_nu = _fit(tables, sets, used, True, np.array([a2, 0.5]))
+    dof_nu = _dof(theta, tables, sets, used, True, 1)
     law_var = nu_law_var = 0.0
     dA_dlaw: dict[str, float] = {}
     if param_cov and param_cov.get("params"):
@@ -705,12 +739,17 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         noise["relative_bias_A"] = noise["A_replicas_mean"] / A_raw - 1.0
         A = A * A_raw / noise["A_replicas_mean"]
         theta = np.array([theta[0], nu_raw - (noise["nu_replicas_mean"] - 0.5)])
-        root_n = math.sqrt(noise["n_replicas"])
+        n_rep = noise["n_replicas"]
+        root_n = math.sqrt(n_rep)
+        dof_A = _replicas_dof(var_A, noise["A_replicas_sd"], dof_A, n_rep)
+        dof_nu = _replicas_dof(nu_stat**2, noise["nu_replicas_sd"], dof_nu, n_rep)
         var_A = (max(var_A, noise["A_replicas_sd"] ** 2)
                  + (noise["A_replicas_sd"] / root_n) ** 2)
         nu_stat = math.hypot(max(nu_stat, noise["nu_replicas_sd"]),
                              noise["nu_replicas_sd"] / root_n)
         nu_err = math.sqrt(nu_stat**2 + nu_law_var)
+    dof_A_total = effective_dof([var_A, law_var], [dof_A, math.inf])
+    dof_nu_total = effective_dof([nu_stat**2, nu_law_var], [dof_nu, math.inf])
     xi_used = xi_table.loc[xi_table["used"] == 1]
     widths = np.concatenate([np.full(u.sum(), t.profile.width) for t, u in zip(tables, used,
                                                                                 strict=True)])
@@ -720,6 +759,9 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         "error": math.sqrt(var_A + law_var),
         "error_statistical": math.sqrt(var_A),
         "error_from_local_law": math.sqrt(law_var),
+        "dof": dof_A_total,
+        "dof_statistical": dof_A,
+        "interval_95": interval_95(A, math.sqrt(var_A + law_var), dof_A_total),
         "dA_dlaw": dA_dlaw,
         "error_statistical_sandwich": math.sqrt(var_A_sandwich),
         "error_statistical_kernel": math.sqrt(var_A_kernel),
@@ -767,6 +809,8 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
           "error_statistical": nu_stat, "error_statistical_sandwich": nu_stat_sandwich,
           "error_from_local_law": math.sqrt(nu_law_var),
           "interval_2sigma": [float(theta[1] - 2 * nu_err), float(theta[1] + 2 * nu_err)],
+          "dof": dof_nu_total, "dof_statistical": dof_nu,
+          "interval_95": interval_95(float(theta[1]), nu_err, dof_nu_total),
           "prefactor_C": math.sqrt(max(theta[0], 0.0)),
           "model": "xi = C d |mu - mu_s|^(-nu) sqrt(shape(mu)); Bouzid et al. PRL 2013: nu = 1/2"}
     if theta[1] <= 1e-6 or theta[1] >= 3.0 - 1e-6:

@@ -96,7 +96,13 @@ from continuum.__main__ import (
 from continuum.calibration_synthetic import gaussian_smooth
 from continuum.case import GEOMETRIES, CaseError
 from continuum.field_profiles import FieldProfile, solver_case, solver_material
-from continuum.noise_correlation import KERNELS, NOISE_MODELS, velocity_rate_correlation
+from continuum.noise_correlation import (
+    KERNELS,
+    NOISE_MODELS,
+    effective_dof,
+    interval_95,
+    velocity_rate_correlation,
+)
 from continuum.options import A_BOUNDS, INVERSE_DRIVE, RATE_FLOOR, XI_WALL_MARGIN
 from continuum.steady import solve
 
@@ -216,10 +222,19 @@ def sandwich(J: np.ndarray, cases: list[CaseData], noise: str = "auto") -> np.nd
     :meth:`Problem.case_residuals` writes them (module docstring); LinAlgError when J^T J is
     singular. ``noise``: ``auto`` (C of a case with time blocks their empirical covariance,
     else the kernel model) or ``kernel`` (the kernel model for every case)."""
+    return sum(sandwich_parts(J, cases, noise)[0])
+
+
+def sandwich_parts(J: np.ndarray, cases: list[CaseData], noise: str = "auto"
+                   ) -> tuple[list[np.ndarray], list[float]]:
+    """Each case's part of :func:`sandwich`, bread J_c^T C_c J_c bread (the cases are
+    independent: the covariance is their sum), and the degrees of freedom of its meat: nb - 1
+    where C_c is the empirical covariance of nb time blocks, inf for the kernel model
+    (noise_correlation.effective_dof combines them)."""
     if noise not in ("auto", "kernel"):
         raise ValueError(f"noise {noise!r}: must be auto or kernel")
     bread = np.linalg.inv(J.T @ J)
-    meat = np.zeros_like(bread)
+    parts, dofs = [], []
     start = 0
     for c in cases:
         rows = J[start:start + c.corr.shape[0]]
@@ -227,13 +242,16 @@ def sandwich(J: np.ndarray, cases: list[CaseData], noise: str = "auto") -> np.nd
         if noise == "auto" and u is not None:
             nb = u.shape[0]
             projected = u @ rows  # (nb, p): J_c^T u_b per block
-            meat += c.scale**2 * projected.T @ projected / (nb * (nb - 1))
+            meat = c.scale**2 * projected.T @ projected / (nb * (nb - 1))
+            dofs.append(float(nb - 1))
         else:
-            meat += c.scale**2 * rows.T @ c.corr @ rows
+            meat = c.scale**2 * rows.T @ c.corr @ rows
+            dofs.append(math.inf)
+        parts.append(bread @ meat @ bread)
         start += c.corr.shape[0]
     if start != J.shape[0]:
         raise ValueError(f"sandwich: {J.shape[0]} residuals, the cases hold {start}")
-    return bread @ meat @ bread
+    return parts, dofs
 
 
 class Problem:
@@ -449,12 +467,15 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         gauss_newton = np.linalg.inv(J.T @ J)
         # the sandwich over A, the other free parameters and the fitted drives: A's error
         # marginal over the drives
-        cov = sandwich(J_all, cases)[:theta.size, :theta.size]
+        parts, dofs = sandwich_parts(J_all, cases)
+        cov = sum(parts)[:theta.size, :theta.size]
         error = math.sqrt(cov[0, 0]) if cov[0, 0] > 0 else math.inf
+        dof_statistical = effective_dof([part[0, 0] for part in parts], dofs)
         kernel_var = sandwich(J_all, cases, "kernel")[0, 0]
         error_kernel = math.sqrt(kernel_var) if kernel_var > 0 else math.inf
     except np.linalg.LinAlgError:
         gauss_newton, cov, error, error_kernel = None, None, math.inf, math.inf
+        dof_statistical = math.inf
     law_var = 0.0
     law_fixed = [n for n in (param_cov or {}).get("params", []) if n not in free]
     grads = np.zeros(0)
@@ -469,6 +490,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         grads = G_law[:, 0]
         law_var = float(law_cov[0, 0])
     total = math.sqrt(error**2 + law_var) if math.isfinite(error) else math.inf
+    dof = effective_dof([error**2, law_var], [dof_statistical, math.inf])
     minima = [float(grid[i]) for i in range(1, grid.size - 1)
               if phi[i] < phi[i - 1] and phi[i] < phi[i + 1]]
     n_bins = int(sum(c.used.sum() for c in cases))
@@ -478,6 +500,9 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "error_statistical": error,
         "error_curvature": error_curvature,
         "error_from_local_law": math.sqrt(law_var),
+        "dof": dof,
+        "dof_statistical": dof_statistical,
+        "interval_95": interval_95(A, total, dof),
         "dA_dlaw": {n: float(g) for n, g in zip(law_fixed, grads, strict=False)},
         "error_statistical_kernel": error_kernel,
         "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C per case the "

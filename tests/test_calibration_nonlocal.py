@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from continuum.calibration import CalibrationError, calibrate
 from continuum.calibration_synthetic import Noise, write_synthetic
@@ -521,14 +522,17 @@ def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_ke
     over seeds.
 
     Measured on these 40 seeds (400 .. 439; default fitted drive, A alone, law at its true
-    values, 201 solver nodes): spread of A 0.00580; rms block-C error 0.00609 (spread / error
-    0.95); rms kernel-C error 0.00455 (1.27); 2-sigma coverage 37/40 (block C), 35/40 (kernel
-    C); on seeds 300 .. 339: 0.00677, 0.00635 (1.07), 0.00470 (1.44), 37/40 and 34/40.
-    Thresholds: the spread's own estimate over 40 seeds is good to about 1 / sqrt(78) = 11 %,
-    so spread / block error within 0.75 .. 1.33 (about 2.5 of those) and spread / kernel error
-    > 1.1; the two errors come from the same tables, so their ratio is sharp: kernel / block
-    < 0.85 (measured 0.75 and 0.74); block-C coverage >= 34 of 40 (an interval of 94 %
-    coverage -- a t-like interval from 20 blocks -- passes with probability 0.97)."""
+    values, 201 solver nodes; the errors pooled, field_profiles.pooled_errors): spread of A
+    0.00560; rms block-C error 0.00608 (spread / error 0.92); rms kernel-C error 0.00508
+    (1.10); 2-sigma coverage 37/40 (block C), 37/40 (kernel C); on seeds 300 .. 339: 0.00663,
+    0.00632 (1.05), 0.00517 (1.28), 37/40 and 37/40. (With the blocks' errors bin by bin as
+    weights the kernel-C error was smaller, 0.00455 and 0.00470: those weights favour the bins
+    whose blocks agree by chance.) Thresholds: the spread's own estimate over 40 seeds is good
+    to about 1 / sqrt(78) = 11 %, so spread / block error within 0.75 .. 1.33 (about 2.5 of
+    those) and spread / kernel error > 1; the two errors come from the same tables, so their
+    ratio is sharp: kernel / block < 0.9 (measured 0.84 and 0.82); block-C coverage >= 34 of
+    40 (an interval of 94 % coverage -- a t-like interval from 20 blocks -- passes with
+    probability 0.97)."""
     from continuum.xi_inverse import prepare_case
 
     params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
@@ -545,10 +549,17 @@ def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_ke
         values.append(fit["value"])
         block_err.append(fit["error_statistical"])
         kernel_err.append(fit["error_statistical_kernel"])
-    # the empirical covariance of the error-weighted v has unit diagonal (the table's errors)
-    u = prepare_case(profile, opts).block_deviations
+    # the empirical covariance of the error-weighted v: its diagonal is the table's own
+    # (block) variance over the pooled one that weights the fit (field_profiles.pooled_errors)
+    data = prepare_case(profile, opts)
+    u = data.block_deviations
     n = u.shape[1] // 2
-    np.testing.assert_allclose(np.sum(u[:, :n] ** 2, axis=0) / (20 * 19), 1.0, rtol=1e-6)
+    raw = pd.read_csv(path)["v_err"].to_numpy()[data.used]
+    pooled = profile.errors["v"][data.used]
+    np.testing.assert_allclose(np.sum(u[:, :n] ** 2, axis=0) / (20 * 19), (raw / pooled) ** 2,
+                               rtol=1e-6)
+    assert np.mean((raw / pooled) ** 2) == pytest.approx(1.0, abs=0.1)
+    assert np.std(raw / pooled) > 0.05  # the blocks' scatter that pooling takes out
     values, block_err, kernel_err = map(np.array, (values, block_err, kernel_err))
     spread = float(np.std(values, ddof=1))
     rms_block = float(np.sqrt(np.mean(block_err**2)))
@@ -559,9 +570,55 @@ def test_block_covariance_gives_the_spread_of_A_when_the_noise_outreaches_the_ke
           f"coverage {inside}/40 (kernel C {inside_kernel}/40)")
     assert abs(np.mean(values) - TRUE["A"]) < 3 * spread / np.sqrt(40)
     assert 0.75 < spread / rms_block < 1.33
-    assert spread / rms_kernel > 1.1
-    assert rms_kernel / rms_block < 0.85
+    assert spread / rms_kernel > 1.0
+    assert rms_kernel / rms_block < 0.9
     assert inside >= 34
+
+
+def test_few_block_errors_are_pooled_and_the_interval_is_students(tmp_path):
+    """Tables made from 6 time blocks (annulus + shear_gravity, w = 0.5 d, noise correlated over
+    w): each bin's block error is a chi^2 draw with 5 dof from the same blocks as its value, so
+    as a weight it understates the inverse fit's error (field_profiles.pooled_errors). Pooled
+    over +-4 w on reading, the errors give an interval that holds, and a better estimate;
+    interval_95 is Student's t with the blocks' Welch-Satterthwaite dof.
+
+    Measured on these seeds (900 .. 939; 201 solver nodes): pooled 2 sigma 36/40, interval_95
+    37/40, z spread 1.16, A spread 0.00363, rms error 0.00340; each bin's own errors 29/40,
+    32/40, 1.61, 0.00409, 0.00270 (over 200 other seeds, pooled: 91.5 % and 94.5 %,
+    docs/calibration.md). Thresholds: interval_95 covers >= 34 of 40 (a 94.5 % interval passes
+    with probability 0.97); the paired numbers are sharp (the same tables): pooled errors
+    > 1.1 times the bin-by-bin ones (1.26), the pooled estimate's spread below the other's,
+    its 2-sigma coverage above it."""
+    params = {"mu_s": TRUE["mu_s"], "b": TRUE["b"]}
+    opts = InverseOptions(nodes=201)
+    fits = {True: [], False: []}
+    for seed in range(40):
+        rng = np.random.default_rng(900 + seed)
+        paths = [write_synthetic(c, tmp_path / str(seed), 0.5, rng, NOISE, blocks=6)
+                 for c in (ANNULAR, GRAVITY)]
+        for pool in (True, False):
+            profiles = [read_field_profile(p, pool_errors=pool) for p in paths]
+            fits[pool].append(fit_inverse(profiles, "linear", params, opts=opts))
+    pooled, raw = fits[True], fits[False]
+    assert pooled[0]["dof_statistical"] < 11  # two cases of 5 dof each
+    low, high = pooled[0]["interval_95"]
+    factor = stats.t.ppf(0.975, pooled[0]["dof"])
+    assert (high - low) / 2 == pytest.approx(factor * pooled[0]["error"])
+
+    def summary(fs):
+        values = np.array([f["value"] for f in fs])
+        errors = np.array([f["error"] for f in fs])
+        inside_95 = sum(f["interval_95"][0] < TRUE["A"] < f["interval_95"][1] for f in fs)
+        inside_2 = int(np.sum(np.abs(values - TRUE["A"]) < 2 * errors))
+        return values.std(ddof=1), math.sqrt(np.mean(errors**2)), inside_2, inside_95
+
+    spread_p, rms_p, in2_p, in95_p = summary(pooled)
+    spread_r, rms_r, in2_r, in95_r = summary(raw)
+    print(f"pooled: spread {spread_p:.5f}, rms error {rms_p:.5f}, 2 sigma {in2_p}/40, "
+          f"95 % {in95_p}/40; bin by bin: {spread_r:.5f}, {rms_r:.5f}, {in2_r}/40, {in95_r}/40")
+    assert in95_p >= 34
+    assert rms_p > 1.1 * rms_r
+    assert spread_p < spread_r and in2_p > in2_r
 
 
 def held_wall_fluidity_fit(tmp_path, a_sigma: float):
@@ -672,10 +729,30 @@ def test_joint_wall_fluidity_flags_a_lopsided_law_part():
     # A the same way: lopsided re-fits flagged, the wider side in its error
     inverse["covariance_from_local_law"]["one_sided"]["up"][0] = 3e-3
     inverse["covariance_from_local_law"]["linear"][0] = False
-    inverse |= {"error_statistical": 0.01, "error_from_local_law": 5e-3, "error": 0.0112,
-                "flags": []}
+    inverse |= {"value": 1.0, "error_statistical": 0.01, "error_from_local_law": 5e-3,
+                "error": 0.0112, "dof_statistical": 9.0, "flags": []}
     refit_law_part_of_A(inverse)
     assert inverse["error_from_local_law"] == pytest.approx(3e-3)
     assert inverse["error_from_local_law_tangent"] == 5e-3
     assert inverse["error"] == pytest.approx(math.hypot(0.01, 3e-3))
     assert len(inverse["flags"]) == 1 and inverse["flags"][0].startswith("A is not linear")
+    # its 95 % interval: Welch-Satterthwaite over the statistical part (9 dof) and the law's
+    dof = (1e-4 + 9e-6) ** 2 / (1e-4**2 / 9)
+    assert inverse["dof"] == pytest.approx(dof)
+    low, high = inverse["interval_95"]
+    assert (high - low) / 2 == pytest.approx(stats.t.ppf(0.975, dof) * inverse["error"])
+
+
+def test_effective_dof_is_welch_satterthwaite():
+    """Two equal variances of 5 dof each are a variance of 10 dof; one that dominates keeps its
+    own; a known part (inf) adds variance but no scatter; all known: inf. The 95 % interval
+    is Student's t of that dof (1.96 for a known error)."""
+    from continuum.noise_correlation import effective_dof, interval_95
+
+    assert effective_dof([1.0, 1.0], [5, 5]) == pytest.approx(10.0)
+    assert effective_dof([1.0, 1e-6], [5, 5]) == pytest.approx(5.0, rel=1e-4)
+    assert effective_dof([1.0, 1.0], [5, math.inf]) == pytest.approx(20.0)
+    assert effective_dof([1.0], [math.inf]) == math.inf
+    assert interval_95(1.0, 0.1, 5) == pytest.approx([1 - 0.25706, 1 + 0.25706], rel=1e-4)
+    assert interval_95(1.0, 0.1, math.inf) == pytest.approx([1 - 0.19600, 1 + 0.19600],
+                                                             rel=1e-4)
