@@ -51,7 +51,7 @@ from continuum.field_profiles import (
     read_table,
 )
 from continuum.kinematic import KinematicError, creep_extent, fit_kinematic, kinematic_fluidity
-from continuum.noise_correlation import effective_dof, interval_95
+from continuum.noise_correlation import error_with_known_part
 from continuum.options import (
     BULK_WALL_MARGIN,
     DEFAULT_LAW,
@@ -783,10 +783,9 @@ def refit_law_part_of_A(inverse: dict) -> None:
     inverse["error_from_local_law_tangent"] = inverse["error_from_local_law"]
     inverse["error_from_local_law"] = math.sqrt(part["variance"])
     inverse["error_from_local_law_linear"] = part["linear"]
-    inverse["error"] = math.hypot(inverse["error_statistical"], inverse["error_from_local_law"])
-    inverse["dof"] = effective_dof([inverse["error_statistical"] ** 2, part["variance"]],
-                                   [inverse["dof_statistical"], math.inf])
-    inverse["interval_95"] = interval_95(inverse["value"], inverse["error"], inverse["dof"])
+    inverse["error"], inverse["dof"], inverse["interval_95"] = error_with_known_part(
+        inverse["value"], inverse["error_statistical"] ** 2, part["variance"],
+        inverse["dof_statistical"])
     if "note" in part:
         inverse["flags"].append(part["note"])
 

@@ -148,3 +148,16 @@ def interval_95(value: float, error: float, dof: float) -> list[float]:
 
     factor = float(norm.ppf(0.975)) if not math.isfinite(dof) else float(t.ppf(0.975, dof))
     return [value - factor * error, value + factor * error]
+
+
+def error_with_known_part(value: float, statistical_var: float, known_var: float,
+                          dof_statistical: float) -> tuple[float, float, list[float]]:
+    """(error, dof, interval_95) of an estimate whose variance is a statistical part with
+    ``dof_statistical`` degrees of freedom plus a part taken as known (the held local law's):
+    error = sqrt(statistical + known), dof by :func:`effective_dof` (the known part adds
+    variance, no scatter). A non-finite statistical part gives (inf, inf, (-inf, inf))."""
+    if not math.isfinite(statistical_var):
+        return math.inf, math.inf, [-math.inf, math.inf]
+    error = math.sqrt(statistical_var + known_var)
+    dof = effective_dof([statistical_var, known_var], [dof_statistical, math.inf])
+    return error, dof, interval_95(value, error, dof)

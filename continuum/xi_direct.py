@@ -63,7 +63,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from continuum.field_profiles import FieldProfile
-from continuum.noise_correlation import effective_dof, interval_95
+from continuum.noise_correlation import effective_dof, error_with_known_part
 from continuum.options import (
     XI_KERNEL_CORRECTION,
     XI_NOISE_REPLICAS,
@@ -431,11 +431,12 @@ def _sandwich_parts(theta, tables, sets, used, fit_nu: bool, noise: str = "auto"
     return [Hinv @ B @ Hinv for B in B_parts], dofs
 
 
-def _dof(theta, tables, sets, used, fit_nu: bool, k: int) -> float:
-    """Degrees of freedom of parameter k's sandwich variance (noise_correlation.effective_dof
-    over the tables' parts)."""
+def _covariance_and_dof(theta, tables, sets, used, fit_nu: bool, k: int
+                        ) -> tuple[np.ndarray, float]:
+    """The sandwich covariance at ``theta`` and the degrees of freedom of parameter k's
+    variance (noise_correlation.effective_dof over the tables' parts)."""
     parts, dofs = _sandwich_parts(theta, tables, sets, used, fit_nu)
-    return effective_dof([part[k, k] for part in parts], dofs)
+    return sum(parts), effective_dof([part[k, k] for part in parts], dofs)
 
 
 def _replicas_dof(var_sandwich: float, replicas_sd: float, dof_sandwich: float,
@@ -671,7 +672,8 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
             f"{', '.join(p.name for p in profiles)} (reasons: "
             + ", ".join(f"{k} {v}" for k, v in counts.items()) + "); need >= 3")
     start = _start_A2(sets, used)
-    theta, cov_a2 = _fit(tables, sets, used, False, np.array([start]))
+    theta, _ = _fit(tables, sets, used, False, np.array([start]), covariance=False)
+    cov_a2, dof_A = _covariance_and_dof(theta, tables, sets, used, False, 0)
     a2, var_a2 = float(theta[0]), float(cov_a2[0, 0])
     if not a2 > 0:
         raise DirectExtractionError(f"direct fit gives A^2 = {a2:.3g} <= 0: the data "
@@ -679,9 +681,8 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
     A = math.sqrt(a2)
     var_A = var_a2 / (4 * a2)
     var_A_kernel = float(_sandwich(theta, tables, sets, used, False, "kernel")[0, 0]) / (4 * a2)
-    dof_A = _dof(theta, tables, sets, used, False, 0)
-    theta, cov_nu = _fit(tables, sets, used, True, np.array([a2, 0.5]))
-    dof_nu = _dof(theta, tables, sets, used, True, 1)
+    theta, _ = _fit(tables, sets, used, True, np.array([a2, 0.5]), covariance=False)
+    cov_nu, dof_nu = _covariance_and_dof(theta, tables, sets, used, True, 1)
     law_var = nu_law_var = 0.0
     dA_dlaw: dict[str, float] = {}
     if param_cov and param_cov.get("params"):
@@ -706,7 +707,6 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
         law_var = float(grad @ cov @ grad)
         nu_law_var = float(grad_nu @ cov @ grad_nu)
     nu_stat = math.sqrt(max(cov_nu[1, 1], 0.0))
-    nu_err = math.sqrt(nu_stat**2 + nu_law_var)
     A_raw, nu_raw = A, float(theta[1])
     bias = {"applied": False, "notes": {"all": "not asked"}}
     if opts.kernel_correction:
@@ -747,21 +747,21 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
                  + (noise["A_replicas_sd"] / root_n) ** 2)
         nu_stat = math.hypot(max(nu_stat, noise["nu_replicas_sd"]),
                              noise["nu_replicas_sd"] / root_n)
-        nu_err = math.sqrt(nu_stat**2 + nu_law_var)
-    dof_A_total = effective_dof([var_A, law_var], [dof_A, math.inf])
-    dof_nu_total = effective_dof([nu_stat**2, nu_law_var], [dof_nu, math.inf])
+    error_A, dof_A_total, interval_A = error_with_known_part(A, var_A, law_var, dof_A)
+    nu_err, dof_nu_total, interval_nu = error_with_known_part(float(theta[1]), nu_stat**2,
+                                                              nu_law_var, dof_nu)
     xi_used = xi_table.loc[xi_table["used"] == 1]
     widths = np.concatenate([np.full(u.sum(), t.profile.width) for t, u in zip(tables, used,
                                                                                 strict=True)])
     xi_over_w = float(np.median(xi_used["xi"].to_numpy() / widths))
     result = {
         "value": A,
-        "error": math.sqrt(var_A + law_var),
+        "error": error_A,
         "error_statistical": math.sqrt(var_A),
         "error_from_local_law": math.sqrt(law_var),
         "dof": dof_A_total,
         "dof_statistical": dof_A,
-        "interval_95": interval_95(A, math.sqrt(var_A + law_var), dof_A_total),
+        "interval_95": interval_A,
         "dA_dlaw": dA_dlaw,
         "error_statistical_sandwich": math.sqrt(var_A_sandwich),
         "error_statistical_kernel": math.sqrt(var_A_kernel),
@@ -810,7 +810,7 @@ def extract(profiles, law: str, params: dict, param_cov: dict | None = None,
           "error_from_local_law": math.sqrt(nu_law_var),
           "interval_2sigma": [float(theta[1] - 2 * nu_err), float(theta[1] + 2 * nu_err)],
           "dof": dof_nu_total, "dof_statistical": dof_nu,
-          "interval_95": interval_95(float(theta[1]), nu_err, dof_nu_total),
+          "interval_95": interval_nu,
           "prefactor_C": math.sqrt(max(theta[0], 0.0)),
           "model": "xi = C d |mu - mu_s|^(-nu) sqrt(shape(mu)); Bouzid et al. PRL 2013: nu = 1/2"}
     if theta[1] <= 1e-6 or theta[1] >= 3.0 - 1e-6:

@@ -100,7 +100,7 @@ from continuum.noise_correlation import (
     KERNELS,
     NOISE_MODELS,
     effective_dof,
-    interval_95,
+    error_with_known_part,
     velocity_rate_correlation,
 )
 from continuum.options import A_BOUNDS, INVERSE_DRIVE, RATE_FLOOR, XI_WALL_MARGIN
@@ -489,8 +489,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         law_cov = G_law.T @ cov_l[np.ix_(sel, sel)] @ G_law
         grads = G_law[:, 0]
         law_var = float(law_cov[0, 0])
-    total = math.sqrt(error**2 + law_var) if math.isfinite(error) else math.inf
-    dof = effective_dof([error**2, law_var], [dof_statistical, math.inf])
+    total, dof, interval = error_with_known_part(A, error**2, law_var, dof_statistical)
     minima = [float(grid[i]) for i in range(1, grid.size - 1)
               if phi[i] < phi[i - 1] and phi[i] < phi[i + 1]]
     n_bins = int(sum(c.used.sum() for c in cases))
@@ -502,7 +501,7 @@ def fit_inverse(profiles: list[FieldProfile], law: str, params: dict, free_extra
         "error_from_local_law": math.sqrt(law_var),
         "dof": dof,
         "dof_statistical": dof_statistical,
-        "interval_95": interval_95(A, total, dof),
+        "interval_95": interval,
         "dA_dlaw": {n: float(g) for n, g in zip(law_fixed, grads, strict=False)},
         "error_statistical_kernel": error_kernel,
         "error_method": ("sandwich covariance (J^T J)^-1 J^T C J (J^T J)^-1, C per case the "
