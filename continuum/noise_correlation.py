@@ -120,6 +120,85 @@ def velocity_rate_correlation(x: np.ndarray, kernel: str, width: float, noise_mo
     return corr, what
 
 
+def pooled_block_covariance(deviations, valid: np.ndarray, x: np.ndarray, max_lag: float
+                            ) -> np.ndarray | None:
+    """Full-rank covariance of a table's means from its time blocks: each bin's own block
+    variance, the correlations pooled along the profile by lag.
+
+    ``deviations``: F arrays (nb, n), each block's value of a field less the blocks' mean (zero
+    at bins that are not ``valid``); ``x`` the bins (uniformly spaced); ``max_lag`` the largest
+    distance at which bins are correlated (beyond it: 0), also the half-width over which the
+    variances that standardise the deviations are pooled. Returns the (F n, F n) covariance of
+    the fields' means, fields in the order given, or None where the bins are not uniform.
+
+    The blocks' own covariance sum_b dF_b dF_b^T / (nb (nb - 1)) is unbiased but has rank
+    nb - 1 per table: noise drawn from it spans nb - 1 directions only. A statistic that is
+    linear in the noise does not mind; one that is not (a fit whose points are selected by
+    their significance, as the direct extraction's) spreads less over those few directions
+    than over the real noise (docs/calibration.md, Uncertainty). Here the variances stay each
+    bin's own, s_k^2 = sum_b dF_b(k)^2 / (nb (nb - 1)), and the correlation of fields F, G at
+    lag m bins is pooled over all the bin pairs of the profile (the noise taken as stationary
+    in units of each bin's error, as the kernel model takes it), from the deviations in units
+    of the pooled block sd (sigma_k^2 the mean block variance over |x_l - x_k| <= max_lag):
+
+        c_FG(m) = sum_k sum_b (dF_b(k) / sigma_F,k) (dG_b(k + m) / sigma_G,l) / ((nb - 1) n_m),
+        rho_FG(m) = c_FG(m) / sqrt(c_FF(0) c_GG(0)),
+
+    n_m the valid pairs at lag m: a ratio of pooled covariances, nearly unbiased (an average of
+    each pair's sample correlation is biased low by ~ rho (1 - rho^2) / (2 (nb - 1)), 4 % of
+    0.78 at 6 blocks). C_FG(k, l) = s_F(k) s_G(l) rho_FG(l - k) for |x_l - x_k| <= max_lag.
+    The pooled estimate is not exactly positive definite: its negative eigenvalues are set to
+    zero, which raises the diagonal, and the bins' own variances are then restored by scaling
+    rows and columns (D C D stays positive semi-definite). That repair lowers the correlations
+    a little: 6 blocks of two fields on 80 bins, correlated as exp(-D^2 / 4 w^2) and -0.6 with
+    each other, give 0.72 for 0.78 at D = w, 0.32 for 0.37 at 2 w, -0.57 for -0.6 (0.76 at w
+    before the repair; tests/test_calibration_nonlocal.py)."""
+    devs = [np.asarray(d, float) for d in deviations]
+    nb, n = devs[0].shape
+    step = np.diff(x)
+    if n < 2 or nb < 2 or not np.allclose(step, step[0], rtol=1e-6, atol=0.0):
+        return None
+    lags = int(min(n - 1, math.floor(max_lag / step[0] + 1e-9)))
+    near = (np.abs(np.subtract.outer(x, x)) <= max_lag).astype(float)
+    units, scale, usable = [], [], []
+    for d in devs:
+        var = (d**2).sum(axis=0) / (nb - 1)
+        ok = valid & (var > 0)
+        pooled = np.sqrt(np.divide(near @ np.where(ok, var, 0.0), near @ ok,
+                                   out=np.zeros(n), where=(near @ ok) > 0))
+        ok &= pooled > 0
+        units.append(np.where(ok, d / np.where(ok, pooled, 1.0), 0.0))
+        scale.append(np.where(ok, np.sqrt(var / nb), 0.0))
+        usable.append(ok)
+
+    def pooled_product(a: int, b: int, m: int) -> float:
+        k = np.arange(max(0, -m), min(n, n - m))
+        pairs = usable[a][k] & usable[b][k + m]
+        if not pairs.any():
+            return 0.0
+        return float((units[a][:, k[pairs]] * units[b][:, k[pairs] + m]).sum()
+                     / ((nb - 1) * pairs.sum()))
+
+    zero_lag = [pooled_product(a, a, 0) for a in range(len(devs))]
+    offset = np.subtract.outer(np.arange(n), np.arange(n))  # k - l
+    near_lag = np.abs(offset) <= lags
+    size = len(devs)
+    cov = np.zeros((size * n, size * n))
+    for a in range(size):
+        for b in range(size):
+            norm = math.sqrt(zero_lag[a] * zero_lag[b])
+            rho = np.array([pooled_product(a, b, m) / norm if norm > 0 else 0.0
+                            for m in range(-lags, lags + 1)])  # rho[m + lags], m = l - k
+            block = np.where(near_lag, rho[np.clip(-offset, -lags, lags) + lags], 0.0)
+            cov[a * n:(a + 1) * n, b * n:(b + 1) * n] = scale[a][:, None] * block * scale[b]
+    cov = 0.5 * (cov + cov.T)
+    lam, vec = np.linalg.eigh(cov)
+    clipped = (vec * np.clip(lam, 0.0, None)) @ vec.T
+    target, got = np.diag(cov), np.diag(clipped)
+    ratio = np.sqrt(np.divide(target, got, out=np.zeros_like(got), where=got > 0))
+    return ratio[:, None] * clipped * ratio[None, :]
+
+
 def effective_dof(variances, dofs) -> float:
     """Welch-Satterthwaite degrees of freedom of a variance sum_c v_c whose parts are
     estimated with dof_c degrees of freedom each (a case's time-block covariance from nb

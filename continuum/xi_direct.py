@@ -62,8 +62,12 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from continuum.field_profiles import FieldProfile
-from continuum.noise_correlation import effective_dof, error_with_known_part
+from continuum.field_profiles import ERROR_POOL_WIDTHS, FieldProfile
+from continuum.noise_correlation import (
+    effective_dof,
+    error_with_known_part,
+    pooled_block_covariance,
+)
 from continuum.options import (
     XI_KERNEL_CORRECTION,
     XI_NOISE_REPLICAS,
@@ -556,20 +560,31 @@ def kernel_bias(tables, used, law: str, params: dict, A: float, nu_theta,
 def noise_draws(t: TableExtraction, rng: np.random.Generator, n: int):
     """``n`` draws (n, bins) each of the noise of g, mu and p with table ``t``'s covariance.
 
-    With time blocks: sum_b z_b dF_b / sqrt(nb (nb - 1)), z_b ~ N(0, 1) shared by g, mu and p,
-    whose covariance is the blocks' covariance of the mean (:func:`point_variances`) with the
-    bins' and the fields' correlations; else the kernel model's, g, mu and p independent, each
-    diag(err) R diag(err)."""
+    With time blocks: the blocks' covariance of the mean with each bin's own variance and the
+    bins' and the fields' correlations (g = gamma_dot / mu: anticorrelated with mu) pooled
+    along the profile over +-ERROR_POOL_WIDTHS kernel widths
+    (noise_correlation.pooled_block_covariance): full rank, where the blocks' own covariance
+    spans nb - 1 directions only (too few for the extraction's non-linear point selection;
+    its draws sum_b z_b dF_b / sqrt(nb (nb - 1)) remain where the bins are not uniform);
+    else the kernel model's, g, mu and p independent, each diag(err) R diag(err)."""
     if t.block_dev is not None:
-        nb = t.block_dev[0].shape[0]
-        z = rng.standard_normal((n, nb)) / math.sqrt(nb * (nb - 1))
-        return tuple(z @ dev for dev in t.block_dev)
-    draws = []
-    for cov in (t.cov_g, t.cov_mu, t.cov_p):
-        lam, vec = np.linalg.eigh(cov)
-        root = vec * np.sqrt(np.clip(lam, 0.0, None))
-        draws.append(rng.standard_normal((n, cov.shape[0])) @ root.T)
-    return tuple(draws)
+        nbins = t.profile.x.size
+        cov = pooled_block_covariance(t.block_dev, t.profile.valid(), t.profile.x,
+                                      ERROR_POOL_WIDTHS * t.profile.width)
+        if cov is None:
+            nb = t.block_dev[0].shape[0]
+            z = rng.standard_normal((n, nb)) / math.sqrt(nb * (nb - 1))
+            return tuple(z @ dev for dev in t.block_dev)
+        joint = _draw(cov, rng, n)
+        return tuple(joint[:, k * nbins:(k + 1) * nbins] for k in range(3))
+    return tuple(_draw(cov, rng, n) for cov in (t.cov_g, t.cov_mu, t.cov_p))
+
+
+def _draw(cov: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` draws of Gaussian noise with covariance ``cov`` (positive semi-definite)."""
+    lam, vec = np.linalg.eigh(cov)
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))
+    return rng.standard_normal((n, cov.shape[0])) @ root.T
 
 
 def noise_bias(tables, used, law: str, params: dict, A: float, opts: DirectOptions) -> dict:
@@ -627,7 +642,8 @@ def noise_bias(tables, used, law: str, params: dict, A: float, opts: DirectOptio
             "seed": opts.replica_seed, "notes": notes,
             "method": "the whole extraction (masks, weights, fits) on noisy copies of the "
                       "nonlocal model's tables, the noise with each data table's covariance "
-                      "(time blocks, else the kernel model)"}
+                      "(time blocks: their variances, correlations pooled along the profile; "
+                      "else the kernel model)"}
 
 
 def extract(profiles, law: str, params: dict, param_cov: dict | None = None,

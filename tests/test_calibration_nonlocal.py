@@ -430,10 +430,16 @@ def test_cli_both_methods_and_bad_option(tmp_path):
 
 
 def test_noise_replicas_carry_the_tables_covariance(tmp_path):
-    """xi_direct.noise_draws: the replicas' noise has the data table's covariance: with time
-    blocks, the blocks' covariance of the mean, with its correlation between g and mu (g =
-    gamma_dot / mu: anticorrelated); without, the kernel model's diag(err) R diag(err). 4000
-    draws: a covariance's relative sampling error is ~ sqrt(2 / 4000) = 2 %."""
+    """xi_direct.noise_draws: the replicas' noise has the data table's covariance. With time
+    blocks (12 here): each bin's own block variance of the mean, and the correlations between
+    bins and between fields pooled along the profile (noise_correlation.pooled_block_covariance)
+    - full rank, where the blocks' own covariance spans nb - 1 = 11 directions. The synthetic
+    blocks' noise is correlated as exp(-D^2 / 4 w^2): the pooled correlation of g finds it at
+    D = 0.5 d (0.78; the profile's ~7 independent stretches of 11 dof fix it to ~0.05, a
+    single pair of bins to ~0.15) and at 1 d (0.37, to ~0.1); g = gamma_dot / mu is
+    anticorrelated with mu, and the draws carry that. Without blocks: the kernel model's
+    diag(err) R diag(err). 4000 draws: a covariance's relative sampling error is ~
+    sqrt(2 / 4000) = 2 %."""
     from continuum.xi_direct import DirectOptions, noise_draws, prepare_table
 
     rng = np.random.default_rng(11)
@@ -444,18 +450,26 @@ def test_noise_replicas_carry_the_tables_covariance(tmp_path):
     dg, dmu, dp = noise_draws(blocked, np.random.default_rng(0), 4000)
     bg, bmu, _ = blocked.block_dev
     nb = bg.shape[0]
-    k = int(np.argmax(blocked.profile.errors["g"] * (blocked.base_reason == "")))
-    j = k + 2
-    expected = {"var g": bg[:, k] @ bg[:, k] / (nb * (nb - 1)),
-                "cov g(k) g(k+2)": bg[:, k] @ bg[:, j] / (nb * (nb - 1)),
-                "cov g mu": bg[:, k] @ bmu[:, k] / (nb * (nb - 1))}
-    got = {"var g": np.mean(dg[:, k] ** 2), "cov g(k) g(k+2)": np.mean(dg[:, k] * dg[:, j]),
-           "cov g mu": np.mean(dg[:, k] * dmu[:, k])}
-    scale = math.sqrt(expected["var g"] * bmu[:, k] @ bmu[:, k] / (nb * (nb - 1)))
-    assert expected["cov g mu"] < -0.3 * scale  # the blocks hold g's anticorrelation with mu
-    for name in expected:
-        assert got[name] == pytest.approx(expected[name], abs=0.08 * scale if "mu" in name
-                                          else 0.08 * expected["var g"]), name
+    open_bins = np.flatnonzero(blocked.base_reason == "")
+    own_var = (bg**2).sum(0) / (nb * (nb - 1))
+    drawn_var = np.mean(dg**2, axis=0)
+    assert drawn_var[open_bins] == pytest.approx(own_var[open_bins], rel=0.1)
+    # full rank over the open bins (38 here), where the blocks' own covariance has nb - 1
+    sv = np.linalg.svd(dg[:, open_bins] / np.sqrt(own_var[open_bins]), compute_uv=False)
+    assert int(np.sum(sv > 1e-3 * sv[0])) == open_bins.size > 3 * (nb - 1)
+    spacing = float(np.diff(blocked.profile.x)[0])
+    width = blocked.profile.width
+    for distance, tolerance in ((0.5, 0.08), (1.0, 0.15)):
+        m = int(round(distance / spacing))
+        k = open_bins[(open_bins + m <= open_bins[-1])]
+        drawn = np.mean(dg[:, k] * dg[:, k + m], axis=0) / np.sqrt(drawn_var[k] * drawn_var[k + m])
+        true = math.exp(-(m * spacing) ** 2 / (4 * width**2))
+        assert np.mean(drawn) == pytest.approx(true, abs=tolerance), distance
+    # g's anticorrelation with mu: the blocks' per-bin correlations averaged, as drawn
+    per_bin = (bg * bmu).sum(0) / np.sqrt((bg**2).sum(0) * (bmu**2).sum(0))
+    drawn_gmu = np.mean(dg * dmu, axis=0) / np.sqrt(drawn_var * np.mean(dmu**2, axis=0))
+    assert np.mean(per_bin[open_bins]) < -0.3
+    assert np.mean(drawn_gmu[open_bins]) == pytest.approx(np.mean(per_bin[open_bins]), abs=0.05)
     kg, _, kp = noise_draws(plain, np.random.default_rng(1), 4000)
     i = int(np.argmax(plain.profile.errors["g"] * (plain.base_reason == "")))
     assert np.mean(kg[:, i] ** 2) == pytest.approx(plain.cov_g[i, i], rel=0.08)
@@ -756,3 +770,44 @@ def test_effective_dof_is_welch_satterthwaite():
     assert interval_95(1.0, 0.1, 5) == pytest.approx([1 - 0.25706, 1 + 0.25706], rel=1e-4)
     assert interval_95(1.0, 0.1, math.inf) == pytest.approx([1 - 0.19600, 1 + 0.19600],
                                                              rel=1e-4)
+
+
+def test_pooled_block_covariance_recovers_a_stationary_correlation():
+    """noise_correlation.pooled_block_covariance on blocks of noise with a known covariance
+    (correlation exp(-D^2 / 4 w^2), w = 0.5, errors varying 1 -> 3 along 80 bins, g-like field
+    anticorrelated -0.6 with a mu-like one): its diagonal is each bin's own block variance; it
+    has full rank where the 6 blocks' own covariance has rank 5; averaged over 200 draws of the
+    blocks its correlations at lags 0.5 and 1 (0.78 and 0.37) and the cross-correlation (-0.6)
+    come back as 0.72, 0.32 and -0.57: the repair to a positive semi-definite matrix lowers
+    them a little (0.76 at 0.5 before it); required within 0.07, 0.07 and 0.05. Bins that are
+    not uniform give None (the caller falls back on the blocks' own covariance)."""
+    from continuum.noise_correlation import pooled_block_covariance
+
+    n, nb, width, spacing = 80, 6, 0.5, 0.25
+    x = np.arange(n) * spacing
+    corr = np.exp(-np.subtract.outer(x, x) ** 2 / (4 * width**2))
+    sigma = np.linspace(1.0, 3.0, n)
+    cross = -0.6
+    joint = np.block([[corr, cross * corr], [cross * corr, corr]])
+    root = np.linalg.cholesky(joint + 1e-10 * np.eye(2 * n))
+    rng = np.random.default_rng(5)
+    valid = np.ones(n, bool)
+    lag2, lag4, lag0_cross = [], [], []
+    for _ in range(200):
+        noise = (rng.standard_normal((nb, 2 * n)) @ root.T) * np.tile(sigma, 2)
+        devs = [noise[:, :n] - noise[:, :n].mean(0), noise[:, n:] - noise[:, n:].mean(0)]
+        cov = pooled_block_covariance(devs, valid, x, 4 * width)
+        own = np.concatenate([(d**2).sum(0) / (nb * (nb - 1)) for d in devs])
+        assert np.diag(cov) == pytest.approx(own, rel=1e-9)
+        sd = np.sqrt(np.diag(cov))
+        rho = cov / np.outer(sd, sd)
+        lag2.append(np.mean(np.diag(rho[:n, :n], 2)))
+        lag4.append(np.mean(np.diag(rho[:n, :n], 4)))
+        lag0_cross.append(np.mean(np.diag(rho[:n, n:])))
+    assert np.linalg.matrix_rank(cov, tol=1e-8 * np.max(np.diag(cov))) > 10 * (nb - 1)
+    assert np.mean(lag2) == pytest.approx(corr[0, 2], abs=0.07)
+    assert np.mean(lag4) == pytest.approx(corr[0, 4], abs=0.07)
+    assert np.mean(lag0_cross) == pytest.approx(cross, abs=0.05)
+    x_uneven = x.copy()
+    x_uneven[10] += 0.05
+    assert pooled_block_covariance(devs, valid, x_uneven, 4 * width) is None
