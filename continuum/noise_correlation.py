@@ -37,6 +37,8 @@ import math
 
 import numpy as np
 
+from continuum.field_profiles import pooled_errors
+
 KERNELS = ("gaussian", "lucy", "heaviside")
 NOISE_MODELS = ("kernel_derivative", "independent_fields")
 
@@ -159,13 +161,12 @@ def pooled_block_covariance(deviations, valid: np.ndarray, x: np.ndarray, max_la
     if n < 2 or nb < 2 or not np.allclose(step, step[0], rtol=1e-6, atol=0.0):
         return None
     lags = int(min(n - 1, math.floor(max_lag / step[0] + 1e-9)))
-    near = (np.abs(np.subtract.outer(x, x)) <= max_lag).astype(float)
     units, scale, usable = [], [], []
     for d in devs:
         var = (d**2).sum(axis=0) / (nb - 1)
         ok = valid & (var > 0)
-        pooled = np.sqrt(np.divide(near @ np.where(ok, var, 0.0), near @ ok,
-                                   out=np.zeros(n), where=(near @ ok) > 0))
+        pooled = pooled_errors(x, {"sd": np.where(ok, np.sqrt(var), np.nan)}, max_lag,
+                               half_window=1.0)["sd"]
         ok &= pooled > 0
         units.append(np.where(ok, d / np.where(ok, pooled, 1.0), 0.0))
         scale.append(np.where(ok, np.sqrt(var / nb), 0.0))
@@ -185,13 +186,14 @@ def pooled_block_covariance(deviations, valid: np.ndarray, x: np.ndarray, max_la
     size = len(devs)
     cov = np.zeros((size * n, size * n))
     for a in range(size):
-        for b in range(size):
+        for b in range(a, size):  # rho_GF(m) = rho_FG(-m): the block (b, a) is (a, b)^T
             norm = math.sqrt(zero_lag[a] * zero_lag[b])
             rho = np.array([pooled_product(a, b, m) / norm if norm > 0 else 0.0
                             for m in range(-lags, lags + 1)])  # rho[m + lags], m = l - k
             block = np.where(near_lag, rho[np.clip(-offset, -lags, lags) + lags], 0.0)
             cov[a * n:(a + 1) * n, b * n:(b + 1) * n] = scale[a][:, None] * block * scale[b]
-    cov = 0.5 * (cov + cov.T)
+            cov[b * n:(b + 1) * n, a * n:(a + 1) * n] = cov[a * n:(a + 1) * n,
+                                                            b * n:(b + 1) * n].T
     lam, vec = np.linalg.eigh(cov)
     clipped = (vec * np.clip(lam, 0.0, None)) @ vec.T
     target, got = np.diag(cov), np.diag(clipped)
